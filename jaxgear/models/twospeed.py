@@ -1,0 +1,409 @@
+"""The 20-DOF two-speed helical-gear EV transmission with the synchronizer engaged (MODEL.md Secs. 1-3).
+
+State `y = [q, qdot]` (40 entries), coordinates in the order of `COORDINATES`:
+angles (rad) relative to the nominal rigid rotation `rho * Omega_p * t`,
+translations (m) of the four gear bodies on their bearings. Slots 4-11 hold
+the engaged stage's pinion p_n and wheel g_n; the idle stage is dropped.
+
+Equations (MODEL.md Sec. 2.5), with the sleeve locked to p_n (mode E_n):
+
+    M qddot = F_ext - K_L q - C_L qdot - sum_j F_mj G_j,      F_mj = k_j(t) f(x_mj) + c_mj xdot_mj
+    x_mj    = G_j . q - e_j(t),                              j in {n, 0}
+
+M is diagonal with the merged inertia I_p + I_s in row 4; theta_s (row 1) is
+slaved: d q1/dt = qdot4, d qdot1/dt = qddot4. K_L, C_L come from four torsional
+couplings (motor-pinion, intermediate shaft, half shafts, tyre) and twelve
+isotropic bearing springs. No force depends on the nominal speed except through
+the mesh phase Phi_j = w_hj t.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxgear import excitation, mesh
+from jaxgear.params import Params, ParameterError
+
+COORDINATES = (
+    "theta_m", "theta_s", "theta_h", "theta_v",
+    "theta_p", "x_p", "y_p", "z_p",
+    "theta_g", "x_g", "y_g", "z_g",
+    "theta_p0", "x_p0", "y_p0", "z_p0",
+    "theta_g0", "x_g0", "y_g0", "z_g0",
+)  # fmt: skip
+N_DOF = 20
+MOTOR, SLEEVE, HUB, VEHICLE, PINION, GEAR, PINION0, GEAR0 = 0, 1, 2, 3, 4, 8, 12, 16
+# Body index of each gear's translations (x, y, z follow the angle).
+BODIES = {"p": PINION, "g": GEAR, "p0": PINION0, "g0": GEAR0}
+
+# Torsional couplings (i, j): torque T = K (q_i - q_j) + C (qdot_i - qdot_j), -T on i, +T on j.
+COUPLINGS = ("input", "intermediate_shaft", "half_shafts", "tyre")
+_COUPLING_PAIRS = ((MOTOR, PINION), (GEAR, PINION0), (GEAR0, HUB), (HUB, VEHICLE))
+INCIDENCE = np.zeros((4, N_DOF))
+for _row, (_i, _j) in enumerate(_COUPLING_PAIRS):
+    INCIDENCE[_row, _i], INCIDENCE[_row, _j] = 1.0, -1.0
+TRANSLATION_MASK = np.zeros(N_DOF)
+for _b in BODIES.values():
+    TRANSLATION_MASK[_b + 1 : _b + 4] = 1.0
+# Engaged: row 1 (theta_s) takes the rate and acceleration of row 4 (theta_p).
+_SLAVE_SOURCE = np.arange(N_DOF)
+_SLAVE_SOURCE[SLEEVE] = PINION
+MESHES = ("n", "0")  # active stage, final drive
+
+
+class TwoSpeed(eqx.Module):
+    """The model assembled for one engaged gear at one input speed: arrays in SI units.
+
+    Built by `assemble(params, gear, rpm)`; a pure function of the parameters,
+    so it vmaps and differentiates. Passed as `args` to `vector_field`.
+    """
+
+    gear: int = eqx.field(static=True)
+    inv_mass: jax.Array  # (20,) 1/M_eff, 0 in the slaved row 1 [1/kg or 1/(kg m^2)]
+    mass: jax.Array  # (20,) M_eff, merged I_p + I_s in row 4, 0 in row 1
+    coupling_stiffness: jax.Array  # (4,) N m/rad
+    coupling_damping: jax.Array  # (4,) N m s/rad
+    bearing_stiffness: jax.Array  # N/m
+    bearing_damping: jax.Array  # N s/m
+    G: jax.Array  # (2, 20) gradients of x_mj [m/rad or 1]
+    mesh_stiffness: jax.Array  # (2,) mean k_0j, N/m
+    mesh_damping: jax.Array  # (2,) c_mj, N s/m
+    mesh_frequency: jax.Array  # (2,) w_hj, rad/s
+    tvms_ratio: jax.Array
+    tvms_phase: jax.Array
+    tvms_harmonics: jax.Array
+    ste_mean: jax.Array
+    ste_amplitude: jax.Array
+    ste_phase: jax.Array
+    ste_harmonics: jax.Array
+    backlash: jax.Array  # m
+    deadzone_width: jax.Array
+    motor_torque: jax.Array  # N m
+    load_torque: jax.Array  # N m
+    rho: jax.Array  # (20,) rigid-body mode, rho_p = 1
+    omega_c: jax.Array  # rad/s, natural frequency of the active mesh (X scaling)
+    input_speed: jax.Array  # rad/s, nominal pinion speed Omega_p
+    smooth: bool = eqx.field(static=True)
+    gate_damping: bool = eqx.field(static=True)
+
+    @property
+    def mesh_period(self):
+        """Active-stage mesh period T_hn = 2 pi / w_hn (s)."""
+        return 2 * jnp.pi / self.mesh_frequency[0]
+
+    @property
+    def external_force(self):
+        """F_ext = T_m e_0 - T_load e_3 (generalised force, N m)."""
+        return jnp.zeros(N_DOF).at[MOTOR].set(self.motor_torque).at[VEHICLE].add(-self.load_torque)
+
+
+def check_gear(gear) -> int:
+    if isinstance(gear, bool) or gear not in (1, 2):
+        raise ParameterError(f"gear = {gear!r} does not exist: must be 1 or 2")
+    return int(gear)
+
+
+def check_speed(rpm) -> None:
+    if isinstance(rpm, jax.core.Tracer):
+        return
+    arr = np.asarray(rpm, dtype=float)
+    if not (np.all(np.isfinite(arr)) and np.all(arr > 0)):
+        raise ParameterError(f"rpm = {rpm!r} is not allowed: input speed must be > 0 and finite (rpm)")
+
+
+def stage_constants(p: Params, gear: int) -> dict:
+    """Per-body constants of the engaged stage n and the final drive (0), in SI units."""
+    n = check_gear(gear)
+    get = lambda name: getattr(p, name)  # noqa: E731
+    c = {}
+    for stage, tag in ((str(n), "n"), ("0", "0")):
+        for body in ("pinion", "gear"):
+            c[f"{body}_inertia_{tag}"] = get(f"{body}_inertia_{stage}")
+            c[f"{body}_radius_{tag}"] = get(f"{body}_radius_{stage}")
+            c[f"{body}_teeth_{tag}"] = get(f"{body}_teeth_{stage}")
+            c[f"{body}_width_{tag}"] = get(f"face_width_{body}_{stage}")
+        c[f"helix_angle_{tag}"] = get(f"helix_angle_{stage}")
+        c[f"pressure_angle_{tag}"] = get(f"pressure_angle_{stage}")
+        c[f"mesh_stiffness_{tag}"] = get(f"mesh_stiffness_{stage}")
+    return c
+
+
+def gear_masses(p: Params, c: dict) -> dict:
+    """Translational masses of p_n, g_n, p0, g0 (kg): 2 I / r^2, or solid steel discs."""
+    out = {}
+    for body, key in (("pinion", "p"), ("gear", "g")):
+        for tag in ("n", "0"):
+            name = key if tag == "n" else key + "0"
+            I, r = c[f"{body}_inertia_{tag}"], c[f"{body}_radius_{tag}"]
+            if p.mass_model == "inertia":
+                out[name] = 2.0 * I / r**2
+            else:
+                out[name] = p.density * jnp.pi * r**2 * c[f"{body}_width_{tag}"]
+    return out
+
+
+def equivalent_mass(I_p, I_g, r_p, r_g):
+    """Mesh equivalent mass m_e = I_p I_g / (I_p r_g^2 + I_g r_p^2) (kg), Eq. 9 / MODEL.md 9.9."""
+    return I_p * I_g / (I_p * r_g**2 + I_g * r_p**2)
+
+
+_TABLE_DAMPING = {"table_x1000": (806.4, 806.4, 3291.8), "table_literal": (0.8064, 0.8064, 3.2918)}
+
+
+def assemble(p: Params, gear: int, rpm) -> TwoSpeed:
+    """Assemble the engaged-gear model at input (pinion) speed `rpm` (rev/min).
+
+    Pure and differentiable in every numeric field of `p`; `gear` is static.
+    """
+    n = check_gear(gear)
+    check_speed(rpm)
+    c = stage_constants(p, n)
+    m = gear_masses(p, c)
+    f64 = lambda v: jnp.asarray(v, dtype=jnp.float64)  # noqa: E731
+
+    I_pn = c["pinion_inertia_n"] + p.sleeve_inertia  # sleeve locked to p_n
+    mass = jnp.stack([
+        f64(p.motor_inertia), f64(0.0), f64(p.hub_inertia), f64(p.vehicle_inertia),
+        f64(I_pn), f64(m["p"]), f64(m["p"]), f64(m["p"]),
+        f64(c["gear_inertia_n"]), f64(m["g"]), f64(m["g"]), f64(m["g"]),
+        f64(c["pinion_inertia_0"]), f64(m["p0"]), f64(m["p0"]), f64(m["p0"]),
+        f64(c["gear_inertia_0"]), f64(m["g0"]), f64(m["g0"]), f64(m["g0"]),
+    ])  # fmt: skip
+    inv_mass = jnp.where(jnp.arange(N_DOF) == SLEEVE, 0.0, 1.0 / jnp.where(mass > 0, mass, 1.0))
+
+    coupling_stiffness = jnp.stack([
+        f64(p.motor_shaft_stiffness + p.synchronizer_stiffness),
+        f64(p.intermediate_shaft_stiffness), f64(p.half_shaft_stiffness), f64(p.tyre_stiffness),
+    ])  # fmt: skip
+    coupling_damping = jnp.stack([
+        f64(p.motor_shaft_damping + p.motor_damping),
+        f64(p.intermediate_shaft_damping), f64(p.half_shaft_damping + p.differential_damping), f64(p.tyre_damping),
+    ])  # fmt: skip
+
+    n_n = mesh.line_of_action(f64(c["pressure_angle_n"]), f64(c["helix_angle_n"]), 1.0)
+    n_0 = mesh.line_of_action(f64(c["pressure_angle_0"]), f64(c["helix_angle_0"]), -1.0)
+    cb_n, cb_0 = jnp.cos(f64(c["helix_angle_n"])), jnp.cos(f64(c["helix_angle_0"]))
+    G_n = (
+        jnp.zeros(N_DOF)
+        .at[PINION].set(c["pinion_radius_n"] * cb_n)
+        .at[GEAR].set(c["gear_radius_n"] * cb_n)
+        .at[PINION + 1 : PINION + 4].set(n_n)
+        .at[GEAR + 1 : GEAR + 4].set(-n_n)
+    )
+    G_0 = (
+        jnp.zeros(N_DOF)
+        .at[PINION0].set(-c["pinion_radius_0"] * cb_0)
+        .at[GEAR0].set(-c["gear_radius_0"] * cb_0)
+        .at[PINION0 + 1 : PINION0 + 4].set(n_0)
+        .at[GEAR0 + 1 : GEAR0 + 4].set(-n_0)
+    )
+
+    I_p_mesh = I_pn if p.mesh_inertia == "pinion+sleeve" else c["pinion_inertia_n"]
+    m_e = jnp.stack([
+        f64(equivalent_mass(I_p_mesh, c["gear_inertia_n"], c["pinion_radius_n"], c["gear_radius_n"])),
+        f64(equivalent_mass(c["pinion_inertia_0"], c["gear_inertia_0"], c["pinion_radius_0"], c["gear_radius_0"])),
+    ])  # fmt: skip
+    k0 = jnp.stack([f64(c["mesh_stiffness_n"]), f64(c["mesh_stiffness_0"])])
+    if p.mesh_damping_model == "ratio":
+        c_m = 2.0 * p.mesh_damping_ratio * jnp.sqrt(k0 * m_e)
+    else:
+        table = _TABLE_DAMPING[p.mesh_damping_model]
+        c_m = jnp.array([table[n - 1], table[2]])
+
+    w_hn = 2.0 * jnp.pi * c["pinion_teeth_n"] * f64(rpm) / 60.0
+    w_h0 = w_hn * c["pinion_teeth_0"] / c["gear_teeth_n"]  # exact tooth kinematics
+
+    ratio_n = c["pinion_radius_n"] / c["gear_radius_n"]
+    rho_g = -ratio_n
+    rho_v = ratio_n * c["pinion_radius_0"] / c["gear_radius_0"]
+    rho = jnp.stack([
+        f64(1.0), f64(1.0), f64(rho_v), f64(rho_v),
+        f64(1.0), f64(0.0), f64(0.0), f64(0.0),
+        f64(rho_g), f64(0.0), f64(0.0), f64(0.0),
+        f64(rho_g), f64(0.0), f64(0.0), f64(0.0),
+        f64(rho_v), f64(0.0), f64(0.0), f64(0.0),
+    ])  # fmt: skip
+    load_torque = p.motor_torque / rho_v if p.load_torque_model == "balanced" else p.load_torque
+
+    return TwoSpeed(
+        gear=n,
+        inv_mass=inv_mass,
+        mass=mass,
+        coupling_stiffness=coupling_stiffness,
+        coupling_damping=coupling_damping,
+        bearing_stiffness=f64(p.bearing_stiffness),
+        bearing_damping=f64(p.bearing_damping),
+        G=jnp.stack([G_n, G_0]),
+        mesh_stiffness=k0,
+        mesh_damping=c_m,
+        mesh_frequency=jnp.stack([w_hn, w_h0]),
+        tvms_ratio=f64(p.tvms_ratio),
+        tvms_phase=f64(p.tvms_phase),
+        tvms_harmonics=jnp.asarray(p.tvms_harmonics, dtype=jnp.float64).reshape(-1, 2),
+        ste_mean=f64(p.ste_mean),
+        ste_amplitude=f64(p.ste_amplitude),
+        ste_phase=f64(p.ste_phase),
+        ste_harmonics=jnp.asarray(p.ste_harmonics, dtype=jnp.float64).reshape(-1, 2),
+        backlash=f64(p.backlash),
+        deadzone_width=f64(p.deadzone_width),
+        motor_torque=f64(p.motor_torque),
+        load_torque=f64(load_torque),
+        rho=rho,
+        omega_c=jnp.sqrt(k0[0] / m_e[0]),
+        input_speed=2.0 * jnp.pi * f64(rpm) / 60.0,
+        smooth=p.deadzone == "smooth",
+        gate_damping=bool(p.gate_damping),
+    )
+
+
+class MeshState(NamedTuple):
+    """Both active meshes at one instant; each field has shape (2,) = (stage n, final drive)."""
+
+    x: jax.Array  # relative displacement x_mj = G_j.q - e_j (m)
+    xdot: jax.Array  # its rate (m/s)
+    stiffness: jax.Array  # k_j(t) (N/m)
+    stiffness_rate: jax.Array  # kdot_j (N/(m s))
+    ste: jax.Array  # e_j (m)
+    ste_rate: jax.Array  # edot_j (m/s)
+    force: jax.Array  # F_mj (N)
+
+
+def mesh_state(t, q, qdot, m: TwoSpeed) -> MeshState:
+    """Line-of-action kinematics and mesh forces with time-based mesh phase Phi_j = w_hj t."""
+    phase = m.mesh_frequency * t
+    k, kdot = excitation.tvms(phase, m.mesh_frequency, m.mesh_stiffness, m.tvms_ratio, m.tvms_phase, m.tvms_harmonics)
+    e, edot = excitation.ste(phase, m.mesh_frequency, m.ste_mean, m.ste_amplitude, m.ste_phase, m.ste_harmonics)
+    x = m.G @ q - e
+    xdot = m.G @ qdot - edot
+    force = mesh.mesh_force(
+        x, xdot, k, m.mesh_damping, m.backlash, smooth=m.smooth, width=m.deadzone_width, gate=m.gate_damping
+    )
+    return MeshState(x, xdot, k, kdot, e, edot, force)
+
+
+class Forces(NamedTuple):
+    """Generalised forces on the 20 coordinates, element by element (N or N m)."""
+
+    couplings: jax.Array  # (4, 20), one row per torsional coupling in COUPLINGS order
+    bearings: jax.Array  # (20,)
+    meshes: jax.Array  # (2, 20), -F_mj G_j
+    external: jax.Array  # (20,)
+    mesh: MeshState
+
+    def total(self):
+        return self.couplings.sum(0) + self.bearings + self.meshes.sum(0) + self.external
+
+
+def forces(t, q, qdot, m: TwoSpeed) -> Forces:
+    """Every generalised force, kept apart so the third law can be checked element by element."""
+    D = jnp.asarray(INCIDENCE)
+    torque = m.coupling_stiffness * (D @ q) + m.coupling_damping * (D @ qdot)
+    couplings = -D * torque[:, None]
+    mask = jnp.asarray(TRANSLATION_MASK)
+    bearings = -mask * (m.bearing_stiffness * q + m.bearing_damping * qdot)
+    ms = mesh_state(t, q, qdot, m)
+    meshes = -ms.force[:, None] * m.G
+    return Forces(couplings, bearings, meshes, m.external_force, ms)
+
+
+def vector_field(t, y, m: TwoSpeed):
+    """dy/dt for y = [q, qdot] (diffrax convention `f(t, y, args)`), engaged gear `m.gear`.
+
+    Units: t in s; q in rad / m; returns [qdot, qddot].
+    """
+    q, qdot = y[:N_DOF], y[N_DOF:]
+    D = jnp.asarray(INCIDENCE)
+    torque = m.coupling_stiffness * (D @ q) + m.coupling_damping * (D @ qdot)
+    mask = jnp.asarray(TRANSLATION_MASK)
+    ms = mesh_state(t, q, qdot, m)
+    Q = m.external_force - D.T @ torque - mask * (m.bearing_stiffness * q + m.bearing_damping * qdot) - m.G.T @ ms.force
+    acc = (Q * m.inv_mass)[_SLAVE_SOURCE]
+    return jnp.concatenate([qdot[_SLAVE_SOURCE], acc])
+
+
+def stiffness_matrix(m: TwoSpeed, contact=(1.0, 1.0)):
+    """Linear stiffness K_L + sum_j c_j k_0j G_j G_j^T (20 x 20, N/m, N m/rad); `contact` selects meshes."""
+    D = jnp.asarray(INCIDENCE)
+    K = D.T @ (m.coupling_stiffness[:, None] * D) + jnp.diag(jnp.asarray(TRANSLATION_MASK) * m.bearing_stiffness)
+    return K + jnp.einsum("j,j,ja,jb->ab", jnp.asarray(contact), m.mesh_stiffness, m.G, m.G)
+
+
+def _null_basis(m: TwoSpeed):
+    """Orthonormal basis (2, 20) of the engaged null space: the slaved theta_s and the rigid mode rho."""
+    e1 = jnp.zeros(N_DOF).at[SLEEVE].set(1.0)
+    r = m.rho.at[SLEEVE].set(0.0)
+    return jnp.stack([e1, r / jnp.linalg.norm(r)])
+
+
+def rigid_acceleration(m: TwoSpeed):
+    """Uniform acceleration of the rigid mode psiddot = (T_m - rho_v T_load)/J_psi (rad/s^2); 0 when balanced."""
+    return (m.rho @ m.external_force) / (m.rho @ (m.mass * m.rho))
+
+
+def static_equilibrium(m: TwoSpeed):
+    """State y* (40,) of static equilibrium: teeth in contact on the loaded flank, e = e_0, k = k_0, qdot = 0.
+
+    Solves K_tot q = F_ext + sum_j k_0j (sign(T_m) s + e_0) G_j (MODEL.md Sec. 3) on the
+    complement of the null space {theta_s, rho}, so q has no rigid component. For an
+    unbalanced load the d'Alembert load -M rho psiddot of the uniformly accelerating
+    chain is included (quasi-static deflection). Then theta_s := theta_p.
+    """
+    K = stiffness_matrix(m)
+    side = jnp.where(m.motor_torque >= 0, 1.0, -1.0)
+    rhs = m.external_force + (m.mesh_stiffness * (side * m.backlash + m.ste_mean)) @ m.G
+    rhs = rhs - m.mass * m.rho * rigid_acceleration(m)
+    B = _null_basis(m)
+    scale = jnp.trace(K) / N_DOF
+    q = jnp.linalg.solve(K + scale * B.T @ B, rhs - B.T @ (B @ rhs))
+    q = q.at[SLEEVE].set(q[PINION])
+    return jnp.concatenate([q, jnp.zeros(N_DOF)])
+
+
+def remove_rigid_motion(y, m: TwoSpeed):
+    """Project the rigid-body mode out of q (Euclidean) and out of qdot (mass-weighted, p_psi = 0)."""
+    q, qdot = y[:N_DOF], y[N_DOF:]
+    r = m.rho
+    q = q - r * (r @ q) / (r @ r)
+    qdot = qdot - r * (r @ (m.mass * qdot)) / (r @ (m.mass * r))
+    return jnp.concatenate([q.at[SLEEVE].set(q[PINION]), qdot.at[SLEEVE].set(qdot[PINION])])
+
+
+def energy(t, y, m: TwoSpeed):
+    """Mechanical energy H = T + V_L + sum_j k_j(t) V(x_mj) - F_ext . q (J), MODEL.md Sec. 7.5-7.6.
+
+    V is the dead-zone potential (exact or smooth), so dH/dt = `power(t, y, m)`
+    when the external torques are constant.
+    """
+    q, qdot = y[:N_DOF], y[N_DOF:]
+    kinetic = 0.5 * jnp.sum(m.mass * qdot**2)
+    D = jnp.asarray(INCIDENCE)
+    elastic = 0.5 * jnp.sum(m.coupling_stiffness * (D @ q) ** 2) + 0.5 * m.bearing_stiffness * jnp.sum(
+        jnp.asarray(TRANSLATION_MASK) * q**2
+    )
+    ms = mesh_state(t, q, qdot, m)
+    mesh_potential = jnp.sum(ms.stiffness * mesh.deadzone_energy(ms.x, m.backlash, smooth=m.smooth, width=m.deadzone_width))
+    return kinetic + elastic + mesh_potential - m.external_force @ q
+
+
+def power(t, y, m: TwoSpeed):
+    """dH/dt from damping and parametric excitation (W), MODEL.md Sec. 7.6:
+
+    sum_j [kdot_j V_j - k_j f_j edot_j - c_mj g_j xdot_mj (xdot_mj + edot_j)] - qdot^T C_L qdot,
+    with g_j the contact gate (1 unless `gate_damping`).
+    """
+    q, qdot = y[:N_DOF], y[N_DOF:]
+    ms = mesh_state(t, q, qdot, m)
+    kw = dict(smooth=m.smooth, width=m.deadzone_width)
+    f = mesh.deadzone(ms.x, m.backlash, **kw)
+    viscous = ms.force - ms.stiffness * f
+    parametric = ms.stiffness_rate * mesh.deadzone_energy(ms.x, m.backlash, **kw) - ms.stiffness * f * ms.ste_rate
+    D = jnp.asarray(INCIDENCE)
+    chain_loss = jnp.sum(m.coupling_damping * (D @ qdot) ** 2) + m.bearing_damping * jnp.sum(
+        jnp.asarray(TRANSLATION_MASK) * qdot**2
+    )
+    return jnp.sum(parametric - viscous * (ms.xdot + ms.ste_rate)) - chain_loss

@@ -1,0 +1,326 @@
+"""Parameters of the two-speed transmission: one pytree of float64 leaves.
+
+Every numeric field is a JAX leaf, so a `Params` can be vmapped over (a batch of
+support stiffnesses, say) and differentiated. Discrete choices (teeth counts,
+model options) are static fields: changing one recompiles.
+
+Defaults are the paper's Tables 1-2 with MODEL.md's resolutions (Sec. 4, 9):
+masses from m = 2 I / r^2, mesh damping from a damping ratio zeta = 0.07,
+the load torque balanced to the motor torque so the nominal speed is constant.
+
+Stage suffixes: `_1` first-gear pair (p1 -> g1), `_2` second-gear pair
+(p2 -> g2), `_0` final drive (p0 on the intermediate shaft -> g0 on the
+differential). All quantities are SI (m, kg, s, rad, N, N m).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import equinox as eqx
+import numpy as np
+
+__all__ = ["Params", "ParameterError", "FIELD_INFO"]
+
+
+class ParameterError(ValueError):
+    """A user-supplied parameter is unknown, malformed or out of its allowed range."""
+
+
+# Allowed ranges: (test, human-readable description).
+_RANGES = {
+    "positive": (lambda v: np.all(v > 0), "> 0"),
+    "nonnegative": (lambda v: np.all(v >= 0), ">= 0"),
+    "finite": (lambda v: True, "any finite value"),
+    "ratio": (lambda v: np.all(v > 1), "> 1 (inf for constant stiffness)"),
+    "angle": (lambda v: np.all((v >= 0) & (v < math.pi / 2)), "in [0, pi/2) rad"),
+    "width": (lambda v: np.all((v > 0) & (v <= 1)), "in (0, 1]"),
+}
+_CHOICES = {
+    "mass_model": ("inertia", "steel"),
+    "mesh_damping_model": ("ratio", "table_x1000", "table_literal"),
+    "mesh_inertia": ("pinion", "pinion+sleeve"),
+    "deadzone": ("exact", "smooth"),
+    "load_torque_model": ("balanced", "given"),
+    "gate_damping": (False, True),
+}
+
+
+def _num(default, unit, doc, kind="positive"):
+    return eqx.field(default=default, metadata=dict(unit=unit, doc=doc, kind=kind))
+
+
+def _static(default, doc, unit="-"):
+    return eqx.field(default=default, static=True, metadata=dict(unit=unit, doc=doc, kind="static"))
+
+
+def _harmonics(unit, doc):
+    return eqx.field(
+        default_factory=lambda: np.zeros((0, 2)),
+        metadata=dict(unit=unit, doc=doc, kind="harmonics"),
+    )
+
+
+_DEG = math.pi / 180.0
+
+
+class Params(eqx.Module):
+    """Physical parameters of the 20-DOF two-speed helical-gear transmission.
+
+    Construct with keywords (`Params(bearing_stiffness=1e8)`), from a TOML file
+    (`Params.from_toml(path)`) or a mapping (`Params.from_dict(d)`); every
+    construction is validated and raises `ParameterError` with a one-line message
+    naming the field, its value, its unit and the allowed range.
+    """
+
+    # --- torsional chain -------------------------------------------------
+    motor_inertia: Any = _num(0.04, "kg m^2", "motor rotor inertia I_m")
+    sleeve_inertia: Any = _num(0.0113, "kg m^2", "synchronizer sleeve/hub inertia I_s")
+    hub_inertia: Any = _num(1.398, "kg m^2", "wheel hubs (both sides lumped) inertia I_h")
+    vehicle_inertia: Any = _num(135.120, "kg m^2", "vehicle + tyres equivalent inertia I_v")
+    motor_shaft_stiffness: Any = _num(1.0e4, "N m/rad", "motor shaft torsional stiffness K_0")
+    synchronizer_stiffness: Any = _num(1920.8, "N m/rad", "synchronizer torsional stiffness K_s (in parallel with K_0)")
+    motor_shaft_damping: Any = _num(10.0, "N m s/rad", "motor shaft torsional damping C_0", "nonnegative")
+    motor_damping: Any = _num(0.0015, "N m s/rad", "motor damping C_m (Table 1), relative, in parallel with C_0", "nonnegative")
+    intermediate_shaft_stiffness: Any = _num(3.3134e7, "N m/rad", "intermediate shaft torsional stiffness K_1n (g_n to p0)")
+    intermediate_shaft_damping: Any = _num(2.0916, "N m s/rad", "intermediate shaft torsional damping C_1n", "nonnegative")
+    half_shaft_stiffness: Any = _num(3.0e4, "N m/rad", "half-shaft torsional stiffness K_2 (g0 to hub)")
+    half_shaft_damping: Any = _num(10.0, "N m s/rad", "half-shaft torsional damping C_2", "nonnegative")
+    differential_damping: Any = _num(0.01, "N m s/rad", "differential damping C_t, relative, in parallel with C_2", "nonnegative")
+    tyre_stiffness: Any = _num(1.36e4, "N m/rad", "tyre torsional stiffness K_3 (hub to vehicle)")
+    tyre_damping: Any = _num(100.0, "N m s/rad", "tyre torsional damping C_3", "nonnegative")
+
+    # --- gears: inertia, base radius, teeth, face width --------------------
+    pinion_inertia_1: Any = _num(7.619e-5, "kg m^2", "first-gear pinion p1 inertia")
+    gear_inertia_1: Any = _num(0.006, "kg m^2", "first-gear wheel g1 inertia")
+    pinion_inertia_2: Any = _num(0.009, "kg m^2", "second-gear pinion p2 inertia")
+    gear_inertia_2: Any = _num(8.711e-5, "kg m^2", "second-gear wheel g2 inertia")
+    pinion_inertia_0: Any = _num(1.372e-4, "kg m^2", "final-drive pinion p0 inertia")
+    gear_inertia_0: Any = _num(0.036, "kg m^2", "final-drive gear g0 inertia")
+    pinion_radius_1: Any = _num(0.0214, "m", "p1 base radius")
+    gear_radius_1: Any = _num(0.0658, "m", "g1 base radius")
+    pinion_radius_2: Any = _num(0.0861, "m", "p2 base radius")
+    gear_radius_2: Any = _num(0.0340, "m", "g2 base radius")
+    pinion_radius_0: Any = _num(0.0306, "m", "p0 base radius")
+    gear_radius_0: Any = _num(0.0960, "m", "g0 base radius")
+    face_width_pinion_1: Any = _num(0.0225, "m", "p1 face width (mass_model='steel' only)")
+    face_width_gear_1: Any = _num(0.021, "m", "g1 face width (mass_model='steel' only)")
+    face_width_pinion_2: Any = _num(0.0235, "m", "p2 face width (mass_model='steel' only)")
+    face_width_gear_2: Any = _num(0.022, "m", "g2 face width (mass_model='steel' only)")
+    face_width_pinion_0: Any = _num(0.030, "m", "p0 face width (mass_model='steel' only)")
+    face_width_gear_0: Any = _num(0.028, "m", "g0 face width (mass_model='steel' only)")
+    density: Any = _num(7850.0, "kg/m^3", "gear material density (mass_model='steel' only)")
+    helix_angle_1: Any = _num(21.25 * _DEG, "rad", "first-gear helix angle beta_1", "angle")
+    helix_angle_2: Any = _num(21.25 * _DEG, "rad", "second-gear helix angle beta_2", "angle")
+    helix_angle_0: Any = _num(16.65 * _DEG, "rad", "final-drive helix angle beta_0", "angle")
+    pressure_angle_1: Any = _num(18.5 * _DEG, "rad", "first-gear normal pressure angle phi_1", "angle")
+    pressure_angle_2: Any = _num(18.5 * _DEG, "rad", "second-gear normal pressure angle phi_2", "angle")
+    pressure_angle_0: Any = _num(16.5 * _DEG, "rad", "final-drive normal pressure angle phi_0", "angle")
+
+    # --- meshes ------------------------------------------------------------
+    mesh_stiffness_1: Any = _num(4.676e8, "N/m", "first-gear mean mesh stiffness k_01")
+    mesh_stiffness_2: Any = _num(5.256e8, "N/m", "second-gear mean mesh stiffness k_02")
+    mesh_stiffness_0: Any = _num(6.623e8, "N/m", "final-drive mean mesh stiffness k_00")
+    tvms_ratio: Any = _num(10.0, "-", "TVMS ratio R_k = k0/A_k of the fundamental, all meshes", "ratio")
+    tvms_phase: Any = _num(0.0, "rad", "phase of the TVMS fundamental", "finite")
+    tvms_harmonics: Any = _harmonics("-", "extra TVMS harmonics h = 2, 3, ...: rows (a_h, b_h) relative to k0")
+    ste_amplitude: Any = _num(20e-6, "m", "static transmission error amplitude E_j, all meshes", "nonnegative")
+    ste_mean: Any = _num(0.0, "m", "mean static transmission error e_0j", "finite")
+    ste_phase: Any = _num(0.0, "rad", "phase of the STE fundamental", "finite")
+    ste_harmonics: Any = _harmonics("m", "extra STE harmonics h = 2, 3, ...: rows (a_h, b_h)")
+    backlash: Any = _num(40e-6, "m", "half backlash s_j (dead zone |x| <= s), all meshes")
+    mesh_damping_ratio: Any = _num(0.07, "-", "mesh damping ratio zeta: c_mj = 2 zeta sqrt(k_0j m_ej)", "nonnegative")
+    deadzone_width: Any = _num(1e-3, "-", "smooth dead-zone width d/s (deadzone='smooth' only)", "width")
+
+    # --- supports ----------------------------------------------------------
+    bearing_stiffness: Any = _num(3.5e7, "N/m", "bearing support stiffness k_ijv, x/y/z of all four gears")
+    bearing_damping: Any = _num(500.0, "N s/m", "bearing support damping c_ijv, x/y/z of all four gears", "nonnegative")
+
+    # --- loads -------------------------------------------------------------
+    motor_torque: Any = _num(250.0, "N m", "motor torque T_m", "finite")
+    load_torque: Any = _num(254.702, "N m", "road load torque at the wheel T_load (load_torque_model='given')", "finite")
+
+    # --- discrete choices (static) ----------------------------------------
+    pinion_teeth_1: int = _static(25, "p1 teeth z_p1")
+    gear_teeth_1: int = _static(77, "g1 teeth z_g1")
+    pinion_teeth_2: int = _static(86, "p2 teeth z_p2")
+    gear_teeth_2: int = _static(34, "g2 teeth z_g2")
+    pinion_teeth_0: int = _static(29, "p0 teeth z_p0")
+    gear_teeth_0: int = _static(91, "g0 teeth z_g0")
+    mass_model: str = _static("inertia", "gear masses: 'inertia' m = 2I/r^2, or 'steel' solid discs rho pi r^2 b")
+    mesh_damping_model: str = _static("ratio", "'ratio' (zeta), 'table_x1000' (Table 1 read as N s/mm) or 'table_literal'")
+    mesh_inertia: str = _static("pinion", "inertia of p_n in m_e: 'pinion' or 'pinion+sleeve' (Appendix)")
+    gate_damping: bool = _static(False, "apply mesh damping only while teeth are in contact")
+    deadzone: str = _static("exact", "backlash dead zone: 'exact' piecewise-linear or 'smooth' (for gradients)")
+    load_torque_model: str = _static("balanced", "'balanced' T_load = T_m/rho_v (constant speed) or 'given'")
+
+    def __check_init__(self):
+        _validate(self)
+
+    # ------------------------------------------------------------------ I/O
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], base: "Params | None" = None) -> "Params":
+        """Build from a flat mapping of field names to values (numbers, or strings such as '21.25deg').
+
+        Giving `load_torque` without `load_torque_model` selects 'given'.
+        """
+        base = cls() if base is None else base
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        updates = {}
+        for key, raw in values.items():
+            if key not in known:
+                hint = difflib.get_close_matches(key, list(known), n=1)
+                extra = f" (did you mean '{hint[0]}'?)" if hint else ""
+                raise ParameterError(f"unknown parameter '{key}'{extra}; `jaxgear params` lists them all")
+            updates[key] = _parse_value(known[key], raw)
+        if "load_torque" in updates and "load_torque_model" not in updates:
+            updates["load_torque_model"] = "given"
+        kwargs = {f.name: getattr(base, f.name) for f in dataclasses.fields(cls)}
+        kwargs.update(updates)
+        return cls(**kwargs)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "Params":
+        """Load from a TOML file of `name = value` pairs (optionally inside a `[parameters]` table)."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ParameterError(f"config file '{path}' not found") from None
+        except (OSError, UnicodeDecodeError) as err:
+            raise ParameterError(f"config file '{path}' is unreadable: {err}") from None
+        except tomllib.TOMLDecodeError as err:
+            raise ParameterError(f"config file '{path}' is not valid TOML: {err}") from None
+        if "parameters" in data and isinstance(data["parameters"], dict):
+            data = data["parameters"]
+        return cls.from_dict(data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Flat mapping of every field to a plain Python value (floats, ints, strings, lists)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.metadata.get("kind") == "static":
+                out[f.name] = v
+            else:
+                arr = np.asarray(v, dtype=float)
+                out[f.name] = arr.tolist() if arr.ndim else float(arr)
+        return out
+
+    def to_toml(self, path: str | Path) -> None:
+        """Write every field to a TOML file that `from_toml` reads back exactly."""
+        import tomli_w
+
+        Path(path).write_text("# jaxgear parameters (SI units)\n" + tomli_w.dumps({"parameters": self.to_dict()}))
+
+    def replace(self, **changes) -> "Params":
+        """A copy with some fields changed (validated like any construction)."""
+        return dataclasses.replace(self, **changes)
+
+
+FIELD_INFO = {
+    f.name: dict(unit=f.metadata["unit"], doc=f.metadata["doc"], kind=f.metadata["kind"])
+    for f in dataclasses.fields(Params)
+}
+
+
+def describe_range(name: str) -> str:
+    kind = FIELD_INFO[name]["kind"]
+    if kind == "static":
+        choices = _CHOICES.get(name)
+        return "one of " + ", ".join(repr(c) for c in choices) if choices else "an integer >= 1"
+    if kind == "harmonics":
+        return "a list of [a_h, b_h] pairs"
+    return _RANGES[kind][1]
+
+
+def _parse_value(field: dataclasses.Field, raw: Any) -> Any:
+    kind = field.metadata["kind"]
+    name, unit = field.name, field.metadata["unit"]
+    if kind == "static":
+        if name in _CHOICES:
+            if isinstance(field.default, bool):
+                if isinstance(raw, str) and raw.lower() in ("true", "false", "1", "0"):
+                    return raw.lower() in ("true", "1")
+                if isinstance(raw, bool):
+                    return raw
+                raise ParameterError(f"{name} = {raw!r} is not allowed: must be true or false")
+            return str(raw)
+        try:
+            return int(raw)
+        except (TypeError, ValueError):
+            raise ParameterError(f"{name} = {raw!r} is not allowed: must be an integer >= 1") from None
+    if kind == "harmonics":
+        try:
+            arr = np.asarray(raw, dtype=float).reshape(-1, 2)
+        except (TypeError, ValueError):
+            raise ParameterError(f"{name} = {raw!r} is not allowed: must be a list of [a_h, b_h] pairs ({unit})") from None
+        return arr
+    if isinstance(raw, str):
+        text = raw.strip().lower()
+        scale = 1.0
+        if text.endswith("deg") and unit == "rad":
+            text, scale = text[:-3], _DEG
+        try:
+            return float(text) * scale
+        except ValueError:
+            raise ParameterError(f"{name} = {raw!r} is not a number ({unit}); allowed: {describe_range(name)}") from None
+    if isinstance(raw, bool) or not isinstance(raw, (int, float, np.ndarray, np.floating, np.integer, list, tuple)):
+        raise ParameterError(f"{name} = {raw!r} is not a number ({unit}); allowed: {describe_range(name)}")
+    return raw
+
+
+def _is_concrete(v) -> bool:
+    import jax
+
+    return not isinstance(v, jax.core.Tracer)
+
+
+def _validate(p: Params) -> None:
+    for f in dataclasses.fields(p):
+        name, kind, unit = f.name, f.metadata["kind"], f.metadata["unit"]
+        v = getattr(p, name)
+        if kind == "static":
+            if name in _CHOICES:
+                allowed = (True, False) if isinstance(f.default, bool) else _CHOICES[name]
+                if v not in allowed:
+                    raise ParameterError(f"{name} = {v!r} is not allowed: must be {describe_range(name)}")
+            elif not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1):
+                raise ParameterError(f"{name} = {v!r} is not allowed: must be an integer >= 1")
+            continue
+        if not _is_concrete(v) or v is None:
+            continue
+        try:
+            arr = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError(f"{name} = {v!r} is not a number ({unit}); allowed: {describe_range(name)}") from None
+        if kind == "harmonics":
+            if arr.ndim != 2 or arr.shape[-1] != 2:
+                raise ParameterError(f"{name} has shape {arr.shape}: must be a list of [a_h, b_h] pairs ({unit})")
+            if not np.all(np.isfinite(arr)):
+                raise ParameterError(f"{name} contains NaN or inf: all coefficients must be finite ({unit})")
+            continue
+        shown = arr.tolist() if arr.ndim == 0 else f"array{list(arr.shape)}"
+        if np.any(np.isnan(arr)):
+            raise ParameterError(f"{name} = nan {unit} is not allowed: must be {describe_range(name)} {unit}")
+        if kind == "ratio":
+            ok = _RANGES[kind][0](arr)
+        else:
+            ok = np.all(np.isfinite(arr)) and _RANGES[kind][0](arr)
+        if not ok:
+            raise ParameterError(f"{name} = {shown} {unit} is not allowed: must be {describe_range(name)} ({unit})")
+    # The TVMS must stay positive: |fundamental| + |harmonics| < 1 relative to k0.
+    if all(_is_concrete(getattr(p, n)) for n in ("tvms_ratio", "tvms_harmonics")):
+        ripple = 1.0 / np.asarray(p.tvms_ratio, dtype=float) + np.sum(
+            np.hypot(*np.asarray(p.tvms_harmonics, dtype=float).reshape(-1, 2).T)
+        )
+        if np.any(ripple >= 1.0):
+            raise ParameterError(
+                f"tvms_ratio/tvms_harmonics give a mesh stiffness that can reach zero (relative ripple "
+                f"{float(np.max(ripple)):.3g}): 1/tvms_ratio + sum |harmonics| must be < 1"
+            )
