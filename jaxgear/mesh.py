@@ -70,7 +70,7 @@ def contact(x, s, *, smooth=False, width=1e-3):
     """Contact indicator f'(x): 1 with teeth touching (|x| > s), 0 inside the gap; smooth variant's slope."""
     if smooth:
         d = width * s
-        return 0.5 * ((x - s) / jnp.sqrt((x - s) ** 2 + d**2) + (x + s) / jnp.sqrt((x + s) ** 2 + d**2))
+        return 1.0 + 0.5 * ((x - s) / jnp.sqrt((x - s) ** 2 + d**2) - (x + s) / jnp.sqrt((x + s) ** 2 + d**2))
     return (jnp.abs(x) > s).astype(x.dtype)
 
 

@@ -85,6 +85,7 @@ class Simulation(eqx.Module):
     final_t: jax.Array
     final_y: jax.Array  # (40,) state at the end, for continuation
     status: jax.Array  # int, see STATUS
+    steps_taken: jax.Array  # accepted + rejected steps of the solver
 
     @property
     def X(self):
@@ -150,7 +151,8 @@ def _solve(model, y0, t0, *, n_transient, n_record, n_steps, samples, solver, ad
     status = jnp.where(
         sol.result == diffrax.RESULTS.successful, jnp.where(finite, 0, 1), jnp.where(finite, 2, 1)
     )
-    return t, ys, ms.x, ms.xdot, status
+    taken = sol.stats["num_steps"] + sol.stats.get("num_rejected_steps", 0)
+    return t, ys, ms.x, ms.xdot, status, taken
 
 
 _solve_jit = eqx.filter_jit(_solve)
@@ -209,7 +211,7 @@ def simulate(
         y0 = jnp.asarray(y0, dtype=jnp.float64)
         if y0.shape != (2 * twospeed.N_DOF,) or not bool(jnp.all(jnp.isfinite(y0))):
             raise ParameterError(f"y0 must be a finite state of shape (40,), got shape {tuple(y0.shape)}")
-    t, ys, x, xdot, status = _solve_jit(
+    t, ys, x, xdot, status, taken = _solve_jit(
         model, y0, float(t0),
         n_transient=n_transient, n_record=n_record, n_steps=n_steps, samples=samples_per_period,
         solver=solver, adaptive=bool(adaptive), rtol=float(rtol), atol=float(atol), max_steps=int(max_steps),
@@ -230,6 +232,7 @@ def simulate(
         final_t=t[-1],
         final_y=ys[-1],
         status=status,
+        steps_taken=taken,
     )
 
 

@@ -1,0 +1,147 @@
+"""Accuracy/cost study that sets jaxgear's default integrator and step (docs/integration.md).
+
+For several operating points, compares the Poincare samples X_mj(t0 + k T_hn) of
+each candidate (fixed-step RK4/Tsit5 at several steps h, adaptive Dopri5/Dopri8
+at several tolerances) with a scipy DOP853 reference at rtol 1e-12, over a
+window short enough that even chaotic points have not lost predictability.
+Every run starts on the attractor: from the state reached after TRANSIENT mesh
+periods (Dopri8, rtol 1e-11), because the start from the static equilibrium
+(where the STE switches on at t = 0) is an impact transient that is discarded
+in every real run and would otherwise dominate the error.
+Cost = vector-field evaluations and wall time (after compilation).
+
+A second part compares what users read off a run, PPV and RMS of X_mj over the
+default record after the default transient, with Dopri8 at rtol 1e-10: for
+impacting and chaotic motion the trajectory error above is amplified by the
+dynamics, but the attractor's statistics are what a bifurcation map shows.
+
+    python benchmarks/step_study.py              # both parts -> benchmarks/results/step_study*.{json,md}
+    python benchmarks/step_study.py attractor    # second part only
+"""
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import jaxgear as jg  # noqa: E402
+from jaxgear import solvers  # noqa: E402
+from jaxgear.simulate import mesh_period  # noqa: E402
+from jaxgear.models import twospeed  # noqa: E402
+from reference import dop853  # noqa: E402
+
+POINTS = [  # gear, rpm, periods, what
+    (2, 3000.0, 50, "2nd gear, permanent contact"),
+    (2, 4246.0, 50, "2nd gear, double-sided impacts"),
+    (2, 8000.0, 20, "2nd gear, chaotic band (short window)"),
+    (1, 10000.0, 50, "1st gear, permanent contact"),
+    (1, 16000.0, 50, "1st gear, contact loss"),
+]
+H_US = [3.0, 2.0, 1.0, 0.5, 0.25]
+TRANSIENT = 200
+
+
+def run(gear, rpm, periods, y0, t0, **kw):
+    sim = jg.simulate(gear=gear, rpm=rpm, transient=0, periods=periods, samples_per_period=1, y0=y0, t0=t0, **kw)
+    jax.block_until_ready(sim.y)
+    start = time.perf_counter()
+    sim = jg.simulate(gear=gear, rpm=rpm, transient=0, periods=periods, samples_per_period=1, y0=y0, t0=t0, **kw)
+    jax.block_until_ready(sim.y)
+    return sim, time.perf_counter() - start
+
+
+def main():
+    rows = []
+    for gear, rpm, periods, what in POINTS:
+        p = jg.Params()
+        model = twospeed.assemble(p, gear, rpm)
+        T = float(model.mesh_period)
+        warm = jg.simulate(gear=gear, rpm=rpm, transient=TRANSIENT, periods=1, solver="dopri8", adaptive=True,
+                           rtol=1e-11, atol=1e-15, samples_per_period=1, steps=64)
+        y0, t0 = warm.poincare_y[0], float(warm.t[0])
+        t_eval = t0 + T * np.arange(periods + 1)
+        t_ref = time.perf_counter()
+        y_ref, nfev_ref = dop853(model, y0, t_eval, t0=t0, rtol=1e-12, atol=1e-15)
+        t_ref = time.perf_counter() - t_ref
+        X_ref = (y_ref[:-1, :20] @ np.asarray(model.G).T - _ste(model, t_eval[:-1])) / float(model.backlash)
+        print(f"# gear {gear} {rpm:.0f} rpm ({what}): DOP853 reference nfev={nfev_ref} in {t_ref:.1f}s", flush=True)
+        candidates = [("rk4", False, h, None) for h in H_US] + [("tsit5", False, h, None) for h in H_US]
+        candidates += [("dopri5", True, 1.0, r) for r in (1e-6, 1e-8, 1e-10)]
+        candidates += [("dopri8", True, 1.0, r) for r in (1e-8, 1e-10)]
+        for solver, adaptive, h_us, rtol in candidates:
+            n = max(1, int(round(T / (h_us * 1e-6))))
+            kw = dict(solver=solver, adaptive=adaptive, steps=n)
+            if adaptive:
+                kw.update(rtol=rtol, atol=rtol * 1e-4)
+            sim, wall = run(gear, rpm, periods, y0, t0, **kw)
+            X = np.asarray(sim.poincare_X)
+            err = float(np.max(np.abs(X - X_ref))) if sim.ok else float("inf")
+            nfev = int(sim.steps_taken) * solvers.STAGES[solver]
+            row = dict(gear=gear, rpm=rpm, what=what, periods=periods, solver=solver, adaptive=adaptive,
+                       h_us=T / n * 1e6 if not adaptive else None, rtol=rtol, status=int(sim.status), max_err_X=err, nfev=nfev, wall_s=wall)
+            rows.append(row)
+            label = f"{solver}{' rtol=%g' % rtol if adaptive else ' h=%.3gus' % (T / n * 1e6)}"
+            print(f"  {label:22s} status={int(sim.status)} err={err:.2e} nfev={nfev} wall={wall:.3f}s", flush=True)
+    out = Path(__file__).parent / "results"
+    out.mkdir(exist_ok=True)
+    (out / "step_study.json").write_text(json.dumps(rows, indent=1))
+    lines = ["| point | solver | h (us) / rtol | status | max abs error in X | RHS evals | wall (s) |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        setting = f"rtol {r['rtol']:g}" if r["adaptive"] else f"{r['h_us']:.3f}"
+        lines.append(f"| {r['gear']}: {r['rpm']:.0f} rpm | {r['solver']} | {setting} | {r['status']} | "
+                     f"{r['max_err_X']:.2e} | {r['nfev']} | {r['wall_s']:.3f} |")
+    (out / "step_study.md").write_text("\n".join(lines) + "\n")
+
+
+ATTRACTOR_POINTS = [(2, 3000.0), (2, 4246.0), (2, 11100.0), (1, 16000.0)]
+
+
+def attractor():
+    rows = []
+    for gear, rpm in ATTRACTOR_POINTS:
+        T = mesh_period(jg.Params(), gear, rpm)
+        ref = jg.simulate(gear=gear, rpm=rpm, solver="dopri8", adaptive=True, rtol=1e-10, atol=1e-14)
+        stats = lambda s: np.concatenate([np.ptp(np.asarray(s.X), 0), np.sqrt(np.mean(np.asarray(s.X) ** 2, 0))])  # noqa: E731
+        s_ref = stats(ref)
+        for h_us in (2.0, 1.0, 0.5):
+            n = 32 * int(np.ceil(T / (h_us * 1e-6) / 32))
+            sim, wall = run_plain(gear, rpm, steps=n)
+            d = np.abs(stats(sim) - s_ref) / np.abs(s_ref)
+            row = dict(gear=gear, rpm=rpm, h_us=T / n * 1e6, ppv_ref=s_ref[:2].tolist(), rms_ref=s_ref[2:].tolist(),
+                       rel_err_ppv=d[:2].tolist(), rel_err_rms=d[2:].tolist(), wall_s=wall, status=int(sim.status))
+            rows.append(row)
+            print(f"  gear {gear} {rpm:.0f} rpm h={T / n * 1e6:.3f}us: PPV rel err {d[0]:.1e}/{d[1]:.1e}, "
+                  f"RMS rel err {d[2]:.1e}/{d[3]:.1e}, wall {wall:.2f}s", flush=True)
+    out = Path(__file__).parent / "results"
+    (out / "step_study_attractor.json").write_text(json.dumps(rows, indent=1))
+    lines = ["| point | RK4 h (us) | PPV X_n, X_0 (ref) | rel. error PPV | RMS X_n, X_0 (ref) | rel. error RMS | wall (s) |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['gear']}: {r['rpm']:.0f} rpm | {r['h_us']:.3f} | {r['ppv_ref'][0]:.4f}, {r['ppv_ref'][1]:.4f} | "
+                     f"{r['rel_err_ppv'][0]:.1e}, {r['rel_err_ppv'][1]:.1e} | {r['rms_ref'][0]:.4f}, {r['rms_ref'][1]:.4f} | "
+                     f"{r['rel_err_rms'][0]:.1e}, {r['rel_err_rms'][1]:.1e} | {r['wall_s']:.2f} |")
+    (out / "step_study_attractor.md").write_text("\n".join(lines) + "\n")
+
+
+def run_plain(gear, rpm, **kw):
+    sim = jg.simulate(gear=gear, rpm=rpm, **kw)
+    jax.block_until_ready(sim.y)
+    start = time.perf_counter()
+    sim = jg.simulate(gear=gear, rpm=rpm, **kw)
+    jax.block_until_ready(sim.y)
+    return sim, time.perf_counter() - start
+
+
+def _ste(model, t):
+    phase = np.outer(t, np.asarray(model.mesh_frequency))
+    return float(model.ste_mean) + float(model.ste_amplitude) * np.cos(phase + float(model.ste_phase))
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] != ["attractor"]:
+        main()
+    attractor()

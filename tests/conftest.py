@@ -1,0 +1,7 @@
+import sys
+from pathlib import Path
+
+import jaxgear  # noqa: F401  (switches on float64 before any test builds an array)
+
+# benchmarks/reference.py (the scipy DOP853 reference) is shared with the step study.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
