@@ -1,0 +1,89 @@
+"""The command line: a short simulation end to end, and one-line errors for user mistakes."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from jaxgear.cli import main
+
+SHORT = ["--transient-periods", "20", "--periods", "34", "--steps", "256"]
+
+
+def test_simulate_writes_dataset_and_figure(tmp_path, capsys):
+    out, fig = tmp_path / "run.nc", tmp_path / "run.png"
+    code = main(["simulate", "--gear", "2", "--rpm", "4246", *SHORT, "--set", "bearing_stiffness=5e7",
+                 "--out", str(out), "--plot", str(fig)])
+    assert code == 0
+    ds = xr.open_dataset(out, engine="scipy")
+    for name in ("ppv_Xm2", "rms_Xm2", "ppv_Xm0", "rms_Xm0", "Xm2", "Xm0", "poincare_Xm2", "spectrum_Xm2", "q"):
+        assert name in ds, name
+    assert ds.sizes["period"] == 34 and ds.sizes["time"] == 34 * 32
+    assert ds.attrs["param_bearing_stiffness"] == 5e7 and ds.attrs["gear"] == 2 and ds.attrs["status"] == "ok"
+    X = ds["Xm2"].values
+    np.testing.assert_allclose(float(ds["ppv_Xm2"]), X.max() - X.min())
+    np.testing.assert_allclose(float(ds["rms_Xm2"]), np.sqrt(np.mean(X**2)))
+    np.testing.assert_array_equal(ds["poincare_Xm2"].values, X[::32])
+    assert fig.stat().st_size > 10_000
+    assert "Xm2: PPV" in capsys.readouterr().out
+
+
+def test_first_gear_names_its_mesh_xm1(tmp_path):
+    out = tmp_path / "g1.nc"
+    assert main(["simulate", "--gear", "1", "--rpm", "10000", *SHORT[:4], "--steps", "128", "--out", str(out)]) == 0
+    ds = xr.open_dataset(out, engine="scipy")
+    assert "ppv_Xm1" in ds and "ppv_Xm2" not in ds
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["simulate", "--gear", "3", "--rpm", "4000", "--out", "x.nc"], "gear = 3 does not exist: must be 1 or 2"),
+        (["simulate", "--rpm", "-4000", "--out", "x.nc"], "rpm = -4000.0 is not allowed"),
+        (["simulate", "--rpm", "nan", "--out", "x.nc"], "rpm = nan is not allowed"),
+        (["simulate", "--rpm", "4000", "--set", "backlash=-1e-6", "--out", "x.nc"], "backlash = -1e-06 m is not allowed: must be > 0"),
+        (["simulate", "--rpm", "4000", "--set", "tvms_ratio", "--out", "x.nc"], "is not of the form name=value"),
+        (["simulate", "--rpm", "4000", "--set", "bering_stiffness=1", "--out", "x.nc"], "did you mean 'bearing_stiffness'"),
+        (["simulate", "--rpm", "4000", "--config", "missing.toml", "--out", "x.nc"], "config file 'missing.toml' not found"),
+        (["simulate", "--rpm", "fast", "--out", "x.nc"], "Invalid value for '--rpm'"),
+        (["simulate", "--rpm", "4000"], "Missing option '--out'"),
+        (["simulate", "--rpm", "4000", "--solver", "euler9", "--out", "x.nc"], "solver = 'euler9' is not available"),
+        (["simulate", "--rpm", "4000", "--steps", "100", "--out", "x.nc"], "must be a positive multiple of samples_per_period"),
+        (["simulate", "--rpm", "4000", "--out", "x.nc", "--plot", "x.bmp"], "unknown image type"),
+        (["params", "--set", "motor_inertia=0"], "motor_inertia = 0.0 kg m^2 is not allowed"),
+    ],
+)
+def test_user_mistakes_give_one_line(args, message, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_bad_config_file(tmp_path, capsys):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("[parameters]\nste_amplitude = 'lots'\n")
+    assert main(["params", "--config", str(cfg)]) == 2
+    assert "ste_amplitude = 'lots' is not a number (m)" in capsys.readouterr().err
+
+
+def test_params_lists_every_field_with_units(capsys, tmp_path):
+    assert main(["params", "--toml", str(tmp_path / "p.toml")]) == 0
+    text = capsys.readouterr().out
+    assert "bearing_stiffness" in text and "N/m" in text and "3.5e+07" in text
+    assert (tmp_path / "p.toml").exists()
+
+
+def test_diverged_run_is_kept_and_flagged(tmp_path):
+    out = tmp_path / "div.nc"
+    proc = subprocess.run(
+        [sys.executable, "-m", "jaxgear.cli", "simulate", "--rpm", "3000", "--steps", "32", "--periods", "10",
+         "--transient-periods", "10", "--out", str(out)], capture_output=True, text=True,
+    )
+    assert proc.returncode == 3
+    assert proc.stderr.count("\n") == 1 and "diverged" in proc.stderr
+    ds = xr.open_dataset(out, engine="scipy")
+    assert ds.attrs["status"] == "diverged" and int(ds["status"]) == 1 and np.isnan(float(ds["ppv_Xm2"]))
