@@ -10,7 +10,6 @@ import xarray as xr
 from jaxgear import measures
 from jaxgear.models import twospeed
 from jaxgear.params import FIELD_INFO, Params
-from jaxgear.spectrum import amplitude_spectrum
 from jaxgear.simulate import STATUS, Simulation
 
 
@@ -28,10 +27,12 @@ def simulation_dataset(sim: Simulation, params: Params, **settings) -> xr.Datase
     X, Xdot = np.asarray(sim.X), np.asarray(sim.Xdot)
     PX, PXdot = np.asarray(sim.poincare_X), np.asarray(sim.poincare_Xdot)
     t = np.asarray(sim.t)
-    f_h = float(sim.mesh_frequency[0]) / (2 * np.pi)
+    f_h = float(sim.mesh_frequency[0]) / (2 * np.pi)  # Hz
     ok = sim.ok
-    data, dims = {}, {}
+    data = {}
+    order, amps = (np.asarray(a) for a in sim.spectrum())
     coords = {
+        "order": ("order", order, {"units": "1", "long_name": "f / f_hn"}),
         "time": ("time", t, {"units": "s", "long_name": "time"}),
         "period": ("period", np.arange(PX.shape[0]), {"long_name": "mesh period index k, t_k = t_0 + k T_hn"}),
         "coordinate": ("coordinate", np.array(twospeed.COORDINATES)),
@@ -43,9 +44,7 @@ def simulation_dataset(sim: Simulation, params: Params, **settings) -> xr.Datase
         data[name + "_dot"] = ("time", Xdot[:, j], {"units": "1", "long_name": f"xdot_m/(s omega_c), {label} mesh"})
         data["poincare_" + name] = ("period", PX[:, j], {"units": "1", "long_name": f"{name} at t_k"})
         data["poincare_" + name + "_dot"] = ("period", PXdot[:, j], {"units": "1", "long_name": f"{name}_dot at t_k"})
-        fr, amp = amplitude_spectrum(X[:, j], float(t[1] - t[0]), f_h)
-        coords["order"] = ("order", np.asarray(fr), {"units": "1", "long_name": "f / f_hn"})
-        data["spectrum_" + name] = ("order", np.asarray(amp), {"units": "1", "long_name": f"amplitude spectrum of {name}"})
+        data["spectrum_" + name] = ("order", amps[:, j], {"units": "1", "long_name": f"amplitude spectrum of {name}"})
         for measure, fn, text in (("ppv", measures.ppv, "peak-to-peak"), ("rms", measures.rms, "RMS (mean included)"),
                                   ("rms_ac", measures.rms_ac, "RMS of the fluctuation")):
             value = float(fn(X[:, j])) if ok else np.nan

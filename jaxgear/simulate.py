@@ -24,6 +24,7 @@ import numpy as np
 from jaxgear import solvers
 from jaxgear.models import twospeed
 from jaxgear.params import ParameterError, Params
+from jaxgear.spectrum import amplitude_spectrum
 
 __all__ = ["Simulation", "simulate", "steps_per_period", "transient_periods", "record_periods", "STATUS"]
 
@@ -110,6 +111,14 @@ class Simulation(eqx.Module):
     @property
     def ok(self) -> bool:
         return int(self.status) == 0
+
+    def spectrum(self, *, window: bool = False):
+        """Amplitude spectra of X over the record: (f / f_hn of shape (m,), amplitudes (m, 2))."""
+        dt = self.t[1] - self.t[0]
+        f_h = self.mesh_frequency[0] / (2 * jnp.pi)
+        order, amp_n = amplitude_spectrum(self.X[:, 0], dt, f_h, window=window)
+        _, amp_0 = amplitude_spectrum(self.X[:, 1], dt, f_h, window=window)
+        return order, jnp.stack([amp_n, amp_0], axis=1)
 
 
 def _solve(model, y0, t0, *, n_transient, n_record, n_steps, samples, solver, adaptive, rtol, atol, max_steps):

@@ -317,12 +317,8 @@ def vector_field(t, y, m: TwoSpeed):
     Units: t in s; q in rad / m; returns [qdot, qddot].
     """
     q, qdot = y[:N_DOF], y[N_DOF:]
-    D = jnp.asarray(INCIDENCE)
-    torque = m.coupling_stiffness * (D @ q) + m.coupling_damping * (D @ qdot)
-    mask = jnp.asarray(TRANSLATION_MASK)
-    ms = mesh_state(t, q, qdot, m)
-    Q = m.external_force - D.T @ torque - mask * (m.bearing_stiffness * q + m.bearing_damping * qdot) - m.G.T @ ms.force
-    acc = (Q * m.inv_mass)[_SLAVE_SOURCE]
+    # The same element forces that the third-law tests inspect; XLA fuses the sum.
+    acc = (forces(t, q, qdot, m).total() * m.inv_mass)[_SLAVE_SOURCE]
     return jnp.concatenate([qdot[_SLAVE_SOURCE], acc])
 
 
