@@ -6,6 +6,7 @@ line on stderr and a non-zero exit, never a traceback.
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 from typing import Optional
@@ -52,7 +53,8 @@ def params(config: Optional[Path] = ConfigOpt, set_: list[str] = SetOpt, toml: O
     for name, value in values.items():
         info = FIELD_INFO[name]
         shown = f"{value:.6g}" if isinstance(value, float) else str(value)
-        typer.echo(f"{name:<{width}}  {shown:>12}  {info['unit']:<10}  {info['doc']}")
+        doc = info["doc"] + (f" (= {math.degrees(value):.4g} deg)" if info["unit"] == "rad" and value else "")
+        typer.echo(f"{name:<{width}}  {shown:>12}  {info['unit']:<10}  {doc}")
     if toml is not None:
         p.to_toml(toml)
         typer.echo(f"wrote {toml}", err=True)

@@ -76,3 +76,43 @@ def test_unbalanced_load_accelerates_uniformly():
     acc = twospeed.vector_field(0.0, y, m)[20:]
     # quasi-static: every body accelerates rigidly with psiddot rho
     np.testing.assert_allclose(acc, twospeed.rigid_acceleration(m) * m.rho, rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("gear, c_n, omega_c", [(1, 1166.8, 56107.5), (2, 854.9, 86069.4)])
+def test_derived_mesh_values_of_model_md(gear, c_n, omega_c):
+    """MODEL.md Sec. 4.2: masses 2I/r^2, mesh damping from zeta = 0.07, mesh natural frequency."""
+    p = jg.Params()
+    m = twospeed.assemble(p, gear, 3000.0)
+    np.testing.assert_allclose(m.mesh_damping, [c_n, 1354.0], rtol=1e-4)
+    np.testing.assert_allclose(m.omega_c, omega_c, rtol=1e-6)
+    masses = {1: (0.3327, 2.772), 2: (2.428, 0.1507)}[gear]
+    np.testing.assert_allclose([m.mass[5], m.mass[9], m.mass[13], m.mass[17]], [*masses, 0.2930, 7.812], rtol=2e-4)
+    table = twospeed.assemble(p.replace(mesh_damping_model="table_x1000"), gear, 3000.0)
+    np.testing.assert_allclose(table.mesh_damping, [806.4, 3291.8])
+    merged = twospeed.assemble(p.replace(mesh_inertia="pinion+sleeve"), 1, 3000.0)
+    if gear == 1:
+        np.testing.assert_allclose(merged.mesh_damping[0], 3468.0, rtol=1e-3)  # MODEL.md 9.9: 3x
+
+
+def test_static_deflection_is_differentiable_and_vmappable():
+    import equinox as eqx
+    import jax
+
+    def deflection(k, p):
+        m = twospeed.assemble(p.replace(mesh_stiffness_2=k), 2, 3000.0)
+        return (m.G @ twospeed.static_equilibrium(m)[:20])[0] - p.backlash
+
+    p = jg.Params(**QUIET)
+    k = p.mesh_stiffness_2
+    r_cb = p.pinion_radius_2 * np.cos(p.helix_angle_2)
+    np.testing.assert_allclose(jax.grad(deflection)(k, p), -p.motor_torque / (r_cb * k**2), rtol=1e-8)
+
+    stiff = np.array([1e6, 3.5e7, 8e9])
+    batch = p.replace(bearing_stiffness=stiff)
+    axes = eqx.tree_at(lambda q: q.bearing_stiffness, jax.tree_util.tree_map(lambda _: None, p), 0,
+                       is_leaf=lambda x: x is None)
+    q = jax.vmap(lambda b: twospeed.static_equilibrium(twospeed.assemble(b, 2, 3000.0))[:20], in_axes=(axes,))(batch)
+    F0 = p.mesh_stiffness_0 * ((q @ np.asarray(twospeed.assemble(p, 2, 3000.0).G[1])) - p.backlash)
+    np.testing.assert_allclose(F0, F0[1], rtol=1e-9)  # the supports carry the same static mesh load
+    u = np.linalg.norm(q[:, 13:16], axis=1)
+    np.testing.assert_allclose(u * stiff, u[1] * stiff[1], rtol=1e-9)  # |u| = F / k_b
