@@ -14,7 +14,7 @@ from typing import Optional
 import typer
 from typer.exceptions import Abort, TyperException
 
-from jaxgear.params import FIELD_INFO, ParameterError, Params
+from jaxgear.params import ParameterError, Params
 
 app = typer.Typer(
     add_completion=False,
@@ -30,13 +30,7 @@ EXIT_USAGE, EXIT_FAILED = 2, 3
 def load_params(config: Optional[Path], sets: list[str]) -> Params:
     """Parameters from an optional TOML file, then `--set name=value` overrides."""
     base = Params.from_toml(config) if config is not None else Params()
-    updates = {}
-    for item in sets:
-        if "=" not in item:
-            raise ParameterError(f"--set {item!r} is not of the form name=value")
-        key, value = item.split("=", 1)
-        updates[key.strip()] = value.strip()
-    return Params.from_dict(updates, base=base) if updates else base
+    return _apply_sets(base, sets)
 
 
 ConfigOpt = typer.Option(None, "--config", help="TOML file of parameters (name = value).")
@@ -45,13 +39,19 @@ SetOpt = typer.Option([], "--set", help="Override a parameter: --set bearing_sti
 
 @app.command()
 def params(config: Optional[Path] = ConfigOpt, set_: list[str] = SetOpt, toml: Optional[Path] = typer.Option(
-        None, "--toml", help="Also write the parameters to this TOML file.")):
+        None, "--toml", help="Also write the parameters to this TOML file."),
+        model: str = typer.Option("twospeed", "--model", help="twospeed (default) or gear_pair.")):
     """Print every parameter with its value, unit and meaning."""
-    p = load_params(config, set_)
+    from jaxgear.models import get_model
+    from jaxgear.params import field_info
+
+    cls = get_model(model).params_cls
+    p = _apply_sets(cls.from_toml(config) if config is not None else cls(), set_)
     values = p.to_dict()
+    infos = field_info(cls)
     width = max(map(len, values))
     for name, value in values.items():
-        info = FIELD_INFO[name]
+        info = infos[name]
         shown = f"{value:.6g}" if isinstance(value, float) else str(value)
         doc = info["doc"] + (f" (= {math.degrees(value):.4g} deg)" if info["unit"] == "rad" and value else "")
         typer.echo(f"{name:<{width}}  {shown:>12}  {info['unit']:<10}  {doc}")
@@ -82,8 +82,7 @@ def simulate(
     from jaxgear.simulate import simulate as run, transient_periods as default_transient
 
     p = load_params(config, set_)
-    if plot is not None and plot.suffix.lower() not in (".png", ".pdf", ".svg", ".jpg"):
-        raise ParameterError(f"--plot {plot} has an unknown image type: use .png, .pdf, .svg or .jpg")
+    _check_image(plot)
     sim = run(p, gear=gear, rpm=rpm, transient=transient_periods, periods=periods, steps=steps,
               samples_per_period=samples, solver=solver, adaptive=adaptive, rtol=rtol, atol=atol)
     n_transient = default_transient(p, gear, rpm) if transient_periods is None else transient_periods
@@ -106,6 +105,92 @@ def simulate(
         typer.echo(f"error: the simulation {ds.attrs['status'].replace('_', ' ')} (results kept in {out} with "
                    f"status={ds.attrs['status']}); try more --steps or --adaptive", err=True)
         raise typer.Exit(EXIT_FAILED)
+
+
+def parse_axis(text: str, name: str):
+    """'A:B:N' -> N values from A to B inclusive; 'A:B:N:log' -> log-spaced; 'R' -> [R]."""
+    import numpy as np
+
+    parts = text.split(":")
+    try:
+        if len(parts) == 1:
+            return np.array([float(parts[0])])
+        if len(parts) in (3, 4) and (len(parts) == 3 or parts[3] == "log"):
+            a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
+            if n < 1:
+                raise ValueError
+            if len(parts) == 4:
+                if a <= 0 or b <= 0:
+                    raise ParameterError(f"{name} {text!r}: a log-spaced axis needs positive end points")
+                return np.geomspace(a, b, n)
+            return np.linspace(a, b, n)
+    except ValueError:
+        pass
+    raise ParameterError(f"{name} {text!r} is not a value or a range A:B:N[:log] (N points from A to B inclusive)")
+
+
+@app.command()
+def bifurcation(
+    model: str = typer.Option("twospeed", "--model", help="twospeed (default) or gear_pair."),
+    gear: int = typer.Option(2, "--gear", help="Engaged gear: 1 or 2 (twospeed)."),
+    rpm: Optional[str] = typer.Option(None, "--rpm", help="Speeds: A:B:N (N points, inclusive) or one value R."),
+    sweep: str = typer.Option("independent", "--sweep", help="independent | forward | backward | both | ensemble."),
+    param: Optional[str] = typer.Option(None, "--param", help="A second axis: any numeric parameter."),
+    values: Optional[str] = typer.Option(None, "--values", help="Its values: A:B:N[:log] or one value."),
+    config: Optional[Path] = ConfigOpt,
+    set_: list[str] = SetOpt,
+    transient_periods: Optional[int] = typer.Option(None, "--transient-periods", help="Periods discarded per point (default MODEL.md Sec. 5)."),
+    periods: Optional[int] = typer.Option(None, "--periods", help="Periods recorded per point."),
+    steps: Optional[int] = typer.Option(None, "--steps", help="Steps per period (default: h <= 2 us gear 1, 1 us gear 2)."),
+    chunks: Optional[int] = typer.Option(None, "--chunks", help="Continuation: pieces of the axis run side by side (default ceil(N/128))."),
+    overlap: int = typer.Option(8, "--overlap", help="Continuation: points each chunk starts early (discarded)."),
+    members: int = typer.Option(8, "--members", help="Ensemble: perturbed runs per point."),
+    out: Path = typer.Option(..., "--out", help="netCDF file to write."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Figure to write."),
+    strict: bool = typer.Option(False, "--strict", help="Exit non-zero if any point failed."),
+):
+    """Bifurcation diagram, PPV and RMS over speeds and/or a parameter, in one compiled sweep."""
+    from jaxgear import io
+    from jaxgear.models import get_model
+    from jaxgear.sweep import bifurcation as run
+
+    spec = get_model(model)
+    _check_image(plot)
+    base = spec.params_cls.from_toml(config) if config is not None else spec.params_cls()
+    p = _apply_sets(base, set_)
+    rpm_values = parse_axis(rpm, "--rpm") if rpm is not None else None
+    axis_values = parse_axis(values, "--values") if values is not None else None
+    ds = run(p, model=model, gear=gear, rpm=rpm_values, param=param, values=axis_values, sweep=sweep,
+             transient=transient_periods, periods=periods, steps=steps, chunks=chunks, overlap=overlap,
+             members=members)
+    io.write_netcdf(ds, out)
+    typer.echo(f"{ds.attrs['n_points']} points ({sweep}) in {ds.attrs['elapsed_s']:.1f} s; "
+               f"{ds.attrs['n_failed']} failed; wrote {out}")
+    if plot is not None:
+        from jaxgear.plot import bifurcation_figure
+
+        bifurcation_figure(ds, plot)
+        typer.echo(f"wrote {plot}")
+    if ds.attrs["n_failed"]:
+        typer.echo(f"warning: {ds.attrs['n_failed']} of {ds.attrs['n_points']} points diverged (status=diverged, "
+                   "values masked); try more --steps", err=True)
+        if strict:
+            raise typer.Exit(EXIT_FAILED)
+
+
+def _check_image(plot):
+    if plot is not None and plot.suffix.lower() not in (".png", ".pdf", ".svg", ".jpg"):
+        raise ParameterError(f"--plot {plot} has an unknown image type: use .png, .pdf, .svg or .jpg")
+
+
+def _apply_sets(base, sets: list[str]):
+    updates = {}
+    for item in sets:
+        if "=" not in item:
+            raise ParameterError(f"--set {item!r} is not of the form name=value")
+        key, value = item.split("=", 1)
+        updates[key.strip()] = value.strip()
+    return type(base).from_dict(updates, base=base) if updates else base
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from jaxgear import measures
 from jaxgear.models import twospeed
 from jaxgear.params import FIELD_INFO, Params
 from jaxgear.simulate import STATUS, Simulation
@@ -45,9 +44,9 @@ def simulation_dataset(sim: Simulation, params: Params, **settings) -> xr.Datase
         data["poincare_" + name] = ("period", PX[:, j], {"units": "1", "long_name": f"{name} at t_k"})
         data["poincare_" + name + "_dot"] = ("period", PXdot[:, j], {"units": "1", "long_name": f"{name}_dot at t_k"})
         data["spectrum_" + name] = ("order", amps[:, j], {"units": "1", "long_name": f"amplitude spectrum of {name}"})
-        for measure, fn, text in (("ppv", measures.ppv, "peak-to-peak"), ("rms", measures.rms, "RMS (mean included)"),
-                                  ("rms_ac", measures.rms_ac, "RMS of the fluctuation")):
-            value = float(fn(X[:, j])) if ok else np.nan
+        for measure, values, text in (("ppv", sim.ppv, "peak-to-peak"), ("rms", sim.rms, "RMS (mean included)"),
+                                      ("rms_ac", sim.rms_ac, "RMS of the fluctuation")):
+            value = float(values[j]) if ok else np.nan
             data[f"{measure}_{name}"] = ((), value, {"units": "1", "long_name": f"{text} of {name} over the record"})
     data["q"] = (("time", "coordinate"), np.asarray(sim.y[:, :20]), {"units": "rad or m", "long_name": "coordinates"})
     data["qdot"] = (("time", "coordinate"), np.asarray(sim.y[:, 20:]), {"units": "rad/s or m/s", "long_name": "rates"})

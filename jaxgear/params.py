@@ -25,7 +25,7 @@ from typing import Any
 import equinox as eqx
 import numpy as np
 
-__all__ = ["Params", "ParameterError", "FIELD_INFO"]
+__all__ = ["Params", "ParameterSet", "ParameterError", "FIELD_INFO", "field_info", "number", "choice"]
 
 
 class ParameterError(ValueError):
@@ -51,25 +51,104 @@ _CHOICES = {
 }
 
 
-def _num(default, unit, doc, kind="positive"):
+def number(default, unit, doc, kind="positive"):
+    """A numeric parameter field (a JAX leaf) with its unit, meaning and allowed range `kind`."""
     return eqx.field(default=default, metadata=dict(unit=unit, doc=doc, kind=kind))
 
 
-def _static(default, doc, unit="-"):
-    return eqx.field(default=default, static=True, metadata=dict(unit=unit, doc=doc, kind="static"))
+def choice(default, doc, unit="-", choices=None):
+    """A static (discrete) parameter field: an integer >= 1, a bool, or one of `choices`."""
+    meta = dict(unit=unit, doc=doc, kind="static")
+    if choices is not None:
+        meta["choices"] = tuple(choices)
+    return eqx.field(default=default, static=True, metadata=meta)
 
 
-def _harmonics(unit, doc):
+def harmonics(unit, doc, width=2):
+    """An array parameter of Fourier coefficients, rows of `width` values."""
     return eqx.field(
-        default_factory=lambda: np.zeros((0, 2)),
-        metadata=dict(unit=unit, doc=doc, kind="harmonics"),
+        default_factory=lambda: np.zeros((0, width)),
+        metadata=dict(unit=unit, doc=doc, kind="harmonics", width=width),
     )
+
+
+_num, _static, _harmonics = number, choice, harmonics
 
 
 _DEG = math.pi / 180.0
 
 
-class Params(eqx.Module):
+class ParameterSet(eqx.Module):
+    """Base of every model's parameters: validation on construction, dict/TOML I/O, `replace`.
+
+    Subclasses declare fields with `number`, `choice` and `harmonics`; the metadata
+    (unit, meaning, allowed range) drives validation, the CLI and the docs.
+    """
+
+    def __check_init__(self):
+        _validate(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], base: "ParameterSet | None" = None):
+        """Build from a flat mapping of field names to values (numbers, or strings such as '21.25deg')."""
+        base = cls() if base is None else base
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        updates = {}
+        for key, raw in values.items():
+            if key not in known:
+                hint = difflib.get_close_matches(key, list(known), n=1)
+                extra = f" (did you mean '{hint[0]}'?)" if hint else ""
+                raise ParameterError(f"unknown parameter '{key}'{extra}; `jaxgear params` lists them all")
+            updates[key] = _parse_value(known[key], raw)
+        updates = cls._implied(updates)
+        kwargs = {f.name: getattr(base, f.name) for f in dataclasses.fields(cls)}
+        kwargs.update(updates)
+        return cls(**kwargs)
+
+    @classmethod
+    def _implied(cls, updates: dict) -> dict:
+        return updates
+
+    @classmethod
+    def from_toml(cls, path: str | Path):
+        """Load from a TOML file of `name = value` pairs (optionally inside a `[parameters]` table)."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ParameterError(f"config file '{path}' not found") from None
+        except (OSError, UnicodeDecodeError) as err:
+            raise ParameterError(f"config file '{path}' is unreadable: {err}") from None
+        except tomllib.TOMLDecodeError as err:
+            raise ParameterError(f"config file '{path}' is not valid TOML: {err}") from None
+        if "parameters" in data and isinstance(data["parameters"], dict):
+            data = data["parameters"]
+        return cls.from_dict(data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Flat mapping of every field to a plain Python value (floats, ints, strings, lists)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.metadata.get("kind") == "static":
+                out[f.name] = v
+            else:
+                arr = np.asarray(v, dtype=float)
+                out[f.name] = arr.tolist() if arr.ndim else float(arr)
+        return out
+
+    def to_toml(self, path: str | Path) -> None:
+        """Write every field to a TOML file that `from_toml` reads back exactly."""
+        import tomli_w
+
+        Path(path).write_text("# jaxgear parameters (SI units)\n" + tomli_w.dumps({"parameters": self.to_dict()}))
+
+    def replace(self, **changes):
+        """A copy with some fields changed (validated like any construction)."""
+        return dataclasses.replace(self, **changes)
+
+
+class Params(ParameterSet):
     """Physical parameters of the 20-DOF two-speed helical-gear transmission.
 
     Construct with keywords (`Params(bearing_stiffness=1e8)`), from a TOML file
@@ -159,83 +238,36 @@ class Params(eqx.Module):
     deadzone: str = _static("exact", "backlash dead zone: 'exact' piecewise-linear or 'smooth' (for gradients)")
     load_torque_model: str = _static("balanced", "'balanced' T_load = T_m/rho_v (constant speed) or 'given'")
 
-    def __check_init__(self):
-        _validate(self)
-
-    # ------------------------------------------------------------------ I/O
     @classmethod
-    def from_dict(cls, values: dict[str, Any], base: "Params | None" = None) -> "Params":
-        """Build from a flat mapping of field names to values (numbers, or strings such as '21.25deg').
-
-        Giving `load_torque` without `load_torque_model` selects 'given'.
-        """
-        base = cls() if base is None else base
-        known = {f.name: f for f in dataclasses.fields(cls)}
-        updates = {}
-        for key, raw in values.items():
-            if key not in known:
-                hint = difflib.get_close_matches(key, list(known), n=1)
-                extra = f" (did you mean '{hint[0]}'?)" if hint else ""
-                raise ParameterError(f"unknown parameter '{key}'{extra}; `jaxgear params` lists them all")
-            updates[key] = _parse_value(known[key], raw)
+    def _implied(cls, updates: dict) -> dict:
+        # Giving a load torque means using it.
         if "load_torque" in updates and "load_torque_model" not in updates:
-            updates["load_torque_model"] = "given"
-        kwargs = {f.name: getattr(base, f.name) for f in dataclasses.fields(cls)}
-        kwargs.update(updates)
-        return cls(**kwargs)
-
-    @classmethod
-    def from_toml(cls, path: str | Path) -> "Params":
-        """Load from a TOML file of `name = value` pairs (optionally inside a `[parameters]` table)."""
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ParameterError(f"config file '{path}' not found") from None
-        except (OSError, UnicodeDecodeError) as err:
-            raise ParameterError(f"config file '{path}' is unreadable: {err}") from None
-        except tomllib.TOMLDecodeError as err:
-            raise ParameterError(f"config file '{path}' is not valid TOML: {err}") from None
-        if "parameters" in data and isinstance(data["parameters"], dict):
-            data = data["parameters"]
-        return cls.from_dict(data)
-
-    def to_dict(self) -> dict[str, Any]:
-        """Flat mapping of every field to a plain Python value (floats, ints, strings, lists)."""
-        out = {}
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if f.metadata.get("kind") == "static":
-                out[f.name] = v
-            else:
-                arr = np.asarray(v, dtype=float)
-                out[f.name] = arr.tolist() if arr.ndim else float(arr)
-        return out
-
-    def to_toml(self, path: str | Path) -> None:
-        """Write every field to a TOML file that `from_toml` reads back exactly."""
-        import tomli_w
-
-        Path(path).write_text("# jaxgear parameters (SI units)\n" + tomli_w.dumps({"parameters": self.to_dict()}))
-
-    def replace(self, **changes) -> "Params":
-        """A copy with some fields changed (validated like any construction)."""
-        return dataclasses.replace(self, **changes)
+            updates = dict(updates, load_torque_model="given")
+        return updates
 
 
-FIELD_INFO = {
-    f.name: dict(unit=f.metadata["unit"], doc=f.metadata["doc"], kind=f.metadata["kind"])
-    for f in dataclasses.fields(Params)
-}
+def field_info(cls) -> dict[str, dict]:
+    """name -> {unit, doc, kind} for every field of a ParameterSet class."""
+    return {f.name: dict(unit=f.metadata["unit"], doc=f.metadata["doc"], kind=f.metadata["kind"])
+            for f in dataclasses.fields(cls)}
 
 
-def describe_range(name: str) -> str:
-    kind = FIELD_INFO[name]["kind"]
+FIELD_INFO = field_info(Params)
+
+
+def _choices(field: dataclasses.Field):
+    return field.metadata.get("choices", _CHOICES.get(field.name))
+
+
+def describe_range(field: dataclasses.Field) -> str:
+    kind = field.metadata["kind"]
     if kind == "static":
-        choices = _CHOICES.get(name)
+        if isinstance(field.default, bool):
+            return "true or false"
+        choices = _choices(field)
         return "one of " + ", ".join(repr(c) for c in choices) if choices else "an integer >= 1"
     if kind == "harmonics":
-        return "a list of [a_h, b_h] pairs"
+        return "a list of rows of %d coefficients" % field.metadata.get("width", 2)
     return _RANGES[kind][1]
 
 
@@ -243,7 +275,7 @@ def _parse_value(field: dataclasses.Field, raw: Any) -> Any:
     kind = field.metadata["kind"]
     name, unit = field.name, field.metadata["unit"]
     if kind == "static":
-        if name in _CHOICES:
+        if isinstance(field.default, bool) or _choices(field):
             if isinstance(field.default, bool):
                 if isinstance(raw, str) and raw.lower() in ("true", "false", "1", "0"):
                     return raw.lower() in ("true", "1")
@@ -256,10 +288,11 @@ def _parse_value(field: dataclasses.Field, raw: Any) -> Any:
         except (TypeError, ValueError):
             raise ParameterError(f"{name} = {raw!r} is not allowed: must be an integer >= 1") from None
     if kind == "harmonics":
+        width = field.metadata.get("width", 2)
         try:
-            arr = np.asarray(raw, dtype=float).reshape(-1, 2)
+            arr = np.asarray(raw, dtype=float).reshape(-1, width)
         except (TypeError, ValueError):
-            raise ParameterError(f"{name} = {raw!r} is not allowed: must be a list of [a_h, b_h] pairs ({unit})") from None
+            raise ParameterError(f"{name} = {raw!r} is not allowed: must be {describe_range(field)} ({unit})") from None
         return arr
     if isinstance(raw, str):
         text = raw.strip().lower()
@@ -269,9 +302,9 @@ def _parse_value(field: dataclasses.Field, raw: Any) -> Any:
         try:
             return float(text) * scale
         except ValueError:
-            raise ParameterError(f"{name} = {raw!r} is not a number ({unit}); allowed: {describe_range(name)}") from None
+            raise ParameterError(f"{name} = {raw!r} is not a number ({unit}); allowed: {describe_range(field)}") from None
     if isinstance(raw, bool) or not isinstance(raw, (int, float, np.ndarray, np.floating, np.integer, list, tuple)):
-        raise ParameterError(f"{name} = {raw!r} is not a number ({unit}); allowed: {describe_range(name)}")
+        raise ParameterError(f"{name} = {raw!r} is not a number ({unit}); allowed: {describe_range(field)}")
     return raw
 
 
@@ -281,15 +314,16 @@ def _is_concrete(v) -> bool:
     return not isinstance(v, jax.core.Tracer)
 
 
-def _validate(p: Params) -> None:
+def _validate(p: ParameterSet) -> None:
     for f in dataclasses.fields(p):
+        field = f
         name, kind, unit = f.name, f.metadata["kind"], f.metadata["unit"]
         v = getattr(p, name)
         if kind == "static":
-            if name in _CHOICES:
-                allowed = (True, False) if isinstance(f.default, bool) else _CHOICES[name]
+            if isinstance(f.default, bool) or _choices(f):
+                allowed = (True, False) if isinstance(f.default, bool) else _choices(f)
                 if v not in allowed:
-                    raise ParameterError(f"{name} = {v!r} is not allowed: must be {describe_range(name)}")
+                    raise ParameterError(f"{name} = {v!r} is not allowed: must be {describe_range(field)}")
             elif not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1):
                 raise ParameterError(f"{name} = {v!r} is not allowed: must be an integer >= 1")
             continue
@@ -298,24 +332,24 @@ def _validate(p: Params) -> None:
         try:
             arr = np.asarray(v, dtype=float)
         except (TypeError, ValueError):
-            raise ParameterError(f"{name} = {v!r} is not a number ({unit}); allowed: {describe_range(name)}") from None
+            raise ParameterError(f"{name} = {v!r} is not a number ({unit}); allowed: {describe_range(field)}") from None
         if kind == "harmonics":
-            if arr.ndim != 2 or arr.shape[-1] != 2:
-                raise ParameterError(f"{name} has shape {arr.shape}: must be a list of [a_h, b_h] pairs ({unit})")
+            if arr.ndim != 2 or arr.shape[-1] != f.metadata.get("width", 2):
+                raise ParameterError(f"{name} has shape {arr.shape}: must be {describe_range(f)} ({unit})")
             if not np.all(np.isfinite(arr)):
                 raise ParameterError(f"{name} contains NaN or inf: all coefficients must be finite ({unit})")
             continue
         shown = arr.tolist() if arr.ndim == 0 else f"array{list(arr.shape)}"
         if np.any(np.isnan(arr)):
-            raise ParameterError(f"{name} = nan {unit} is not allowed: must be {describe_range(name)} {unit}")
+            raise ParameterError(f"{name} = nan {unit} is not allowed: must be {describe_range(field)} {unit}")
         if kind == "ratio":
             ok = _RANGES[kind][0](arr)
         else:
             ok = np.all(np.isfinite(arr)) and _RANGES[kind][0](arr)
         if not ok:
-            raise ParameterError(f"{name} = {shown} {unit} is not allowed: must be {describe_range(name)} ({unit})")
+            raise ParameterError(f"{name} = {shown} {unit} is not allowed: must be {describe_range(field)} ({unit})")
     # The TVMS must stay positive: |fundamental| + |harmonics| < 1 relative to k0.
-    if all(_is_concrete(getattr(p, n)) for n in ("tvms_ratio", "tvms_harmonics")):
+    if isinstance(p, Params) and all(_is_concrete(getattr(p, n)) for n in ("tvms_ratio", "tvms_harmonics")):
         ripple = 1.0 / np.asarray(p.tvms_ratio, dtype=float) + np.sum(
             np.hypot(*np.asarray(p.tvms_harmonics, dtype=float).reshape(-1, 2).T)
         )

@@ -53,3 +53,62 @@ def simulation_figure(ds: xr.Dataset, path: str | Path, *, shaft_periods: int = 
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
+    """Bifurcation diagram(s) with PPV and RMS beneath (the paper's layout); forward blue, backward red.
+
+    The horizontal axis is the sweep axis (speed, or the parameter when one speed is given);
+    for a 2-D sweep the PPV of the first observable is drawn as a colour map instead.
+    """
+    names = [n for n in ("Xm1", "Xm2", "Xm0", "X") if n in ds]
+    param = ds.attrs.get("param")
+    axes_2d = [d for d in ("rpm", param) if d and d in ds.dims and ds.sizes[d] > 1]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if len(axes_2d) == 2:
+        fig, ax = plt.subplots(figsize=(10, 6), constrained_layout=True)
+        ppv = ds["ppv_" + names[0]]
+        if "direction" in ppv.dims:
+            ppv = ppv.isel(direction=0)
+        mesh = ax.pcolormesh(ds["rpm"].values, ds[param].values, ppv.transpose(param, "rpm").values, shading="nearest")
+        fig.colorbar(mesh, ax=ax, label=f"PPV {names[0]}")
+        ax.set(xlabel="input speed (rpm)", ylabel=param, title=f"PPV of {names[0]} ({ds.attrs['sweep']})")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        return path
+    axis = axes_2d[0] if axes_2d else ("rpm" if "rpm" in ds.dims else param)
+    other = [d for d in ("rpm", param) if d and d in ds.dims and d != axis]
+    sel = {d: 0 for d in other}
+    directions = list(ds["direction"].values) if "direction" in ds.dims else [ds.attrs["sweep"]]
+    colours = {"forward": "C0", "backward": "C3"}
+    fig, axes = plt.subplots(3, len(names), figsize=(6.5 * len(names), 9), sharex=True, squeeze=False,
+                             constrained_layout=True, gridspec_kw=dict(height_ratios=[3, 1, 1]))
+    x = ds[axis].values
+    for col, name in enumerate(names):
+        for d, direction in enumerate(directions):
+            sub = ds.isel(**sel, **({"direction": d} if "direction" in ds.dims else {}))
+            P = sub[name]
+            if "member" in P.dims:
+                P = P.stack(s=("member", "sample")).transpose(axis, "s")
+            c = colours.get(direction, "k")
+            X = np.broadcast_to(x[:, None], P.shape)
+            axes[0, col].plot(X.ravel(), P.values.ravel(), ".", ms=1.2, mew=0, color=c, alpha=0.5, rasterized=True)
+            ppv, rms = sub["ppv_" + name], sub["rms_" + name]
+            if "member" in ppv.dims:
+                ppv, rms = ppv.max("member"), rms.max("member")
+            axes[1, col].plot(x, ppv.values, color=c, lw=1, label=direction)
+            axes[2, col].plot(x, rms.values, color=c, lw=1, label=direction)
+        for level in (-1, 1):
+            axes[0, col].axhline(level, color="0.6", lw=0.6, ls="--")
+        axes[0, col].set(ylabel=f"{name} (Poincare)", title=f"bifurcation diagram of {name}")
+        axes[1, col].set(ylabel=f"PPV {name}")
+        axes[2, col].set(ylabel=f"RMS {name}", xlabel="input speed (rpm)" if axis == "rpm" else axis)
+        axes[1, col].legend(fontsize=8)
+    where = ", ".join(f"{d} = {ds[d].values[0]:g}" for d in other)
+    gear = f"gear {ds.attrs['gear']}, " if "gear" in ds.attrs else ""
+    fig.suptitle(f"jaxgear {ds.attrs['model']}: {gear}{ds.attrs['sweep']} sweep over {axis}"
+                 + (f" ({where})" if where else "") + f", {ds.attrs['n_points']} points in {ds.attrs['elapsed_s']:.0f} s")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,9 +1,9 @@
 """Single-speed simulation: integrate the engaged-gear model with diffrax and sample it.
 
-The integration runs in step-time tau = (t - t0)/h with h = T_hn/N, so that a
-fixed step is exactly 1.0 and every sample time (and every Poincare time
-t_k = t0 + k T_hn) is an exact integer: no drift of the stroboscopic section
-over 1e5-1e6 steps, and no interpolation between steps.
+Fixed steps (the default) run on `jaxgear.integrate`, the engine shared with the
+sweeps, so a point of a batched sweep is the same computation as `simulate`.
+The adaptive option runs `diffrax.diffeqsolve` in step-time tau = (t - t0)/h,
+h = T_hn/N, so that every sample time is an exact number.
 
 Defaults (MODEL.md Sec. 5, docs/integration.md): classical RK4 with
 N = steps_per_period(...) steps per mesh period; a transient of
@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxgear import solvers
+from jaxgear import integrate, solvers
 from jaxgear.models import twospeed
 from jaxgear.params import ParameterError, Params
 from jaxgear.spectrum import amplitude_spectrum
@@ -87,6 +87,10 @@ class Simulation(eqx.Module):
     final_y: jax.Array  # (40,) state at the end, for continuation
     status: jax.Array  # int, see STATUS
     steps_taken: jax.Array  # accepted + rejected steps of the solver
+    x_max: jax.Array  # (2,) extrema and moments of x_m over every step of the record (m, m^2)
+    x_min: jax.Array
+    x_mean: jax.Array
+    x_mean_square: jax.Array
 
     @property
     def X(self):
@@ -95,6 +99,21 @@ class Simulation(eqx.Module):
     @property
     def Xdot(self):
         return self.xdot_m / (self.backlash * self.omega_c)
+
+    @property
+    def ppv(self):
+        """Peak-to-peak X over every step of the record, (2,) = (stage n, final drive)."""
+        return (self.x_max - self.x_min) / self.backlash
+
+    @property
+    def rms(self):
+        """RMS of X (mean included) over every step of the record, (2,)."""
+        return jnp.sqrt(self.x_mean_square) / self.backlash
+
+    @property
+    def rms_ac(self):
+        """RMS of X - mean(X) over every step of the record, (2,)."""
+        return jnp.sqrt(jnp.maximum(self.x_mean_square - self.x_mean**2, 0.0)) / self.backlash
 
     @property
     def poincare_X(self):
@@ -167,6 +186,25 @@ def _solve(model, y0, t0, *, n_transient, n_record, n_steps, samples, solver, ad
 _solve_jit = eqx.filter_jit(_solve)
 
 
+def observe_mesh(t, y, model):
+    """Observable of the engine: relative mesh displacements x_mj (m) and their rates (m/s), j = (n, 0)."""
+    ms = twospeed.mesh_state(t, y[: twospeed.N_DOF], y[twospeed.N_DOF :], model)
+    return ms.x, ms.xdot
+
+
+@eqx.filter_jit
+def _fixed(model, y0, t0, n_steps, n_transient, *, n_record, samples, solver):
+    T = model.mesh_period
+    h = T / n_steps
+    y = integrate.advance(twospeed.vector_field, model, y0, t0, h, n_transient * n_steps, solver)
+    t_rec = t0 + n_transient * T
+    rec = integrate.record(twospeed.vector_field, observe_mesh, model, y, t_rec, T, n_steps, n_record, samples,
+                           keep_series=True, keep_states=True, bound=DIVERGENCE_BOUND * model.backlash,
+                           solver_name=solver)
+    t = t_rec + (n_steps // samples) * h * jnp.arange(n_record * samples)
+    return t, rec
+
+
 def simulate(
     params: Params | None = None,
     *,
@@ -220,10 +258,36 @@ def simulate(
         y0 = jnp.asarray(y0, dtype=jnp.float64)
         if y0.shape != (2 * twospeed.N_DOF,) or not bool(jnp.all(jnp.isfinite(y0))):
             raise ParameterError(f"y0 must be a finite state of shape (40,), got shape {tuple(y0.shape)}")
+    if not adaptive:
+        solvers.get_solver(solver, adaptive=False)  # a clear error for an unknown name
+        t, rec = _fixed(model, y0, jnp.asarray(float(t0)), jnp.asarray(n_steps), jnp.asarray(n_transient),
+                        n_record=n_record, samples=samples_per_period, solver=solver)
+        return Simulation(
+            gear=gear,
+            steps_per_period=n_steps,
+            samples_per_period=samples_per_period,
+            rpm=jnp.asarray(rpm),
+            mesh_frequency=model.mesh_frequency,
+            omega_c=model.omega_c,
+            backlash=model.backlash,
+            t=t,
+            y=rec.series_state,
+            x_m=rec.series,
+            xdot_m=rec.series_rate,
+            poincare_y=rec.poincare_state,
+            final_t=rec.final_time,
+            final_y=rec.final_state,
+            status=jnp.where(rec.finite, 0, 1),
+            steps_taken=jnp.asarray((n_transient + n_record) * n_steps),
+            x_max=rec.maximum,
+            x_min=rec.minimum,
+            x_mean=rec.mean,
+            x_mean_square=rec.mean_square,
+        )
     t, ys, x, xdot, status, taken = _solve_jit(
         model, y0, float(t0),
         n_transient=n_transient, n_record=n_record, n_steps=n_steps, samples=samples_per_period,
-        solver=solver, adaptive=bool(adaptive), rtol=float(rtol), atol=float(atol), max_steps=int(max_steps),
+        solver=solver, adaptive=True, rtol=float(rtol), atol=float(atol), max_steps=int(max_steps),
     )  # fmt: skip
     return Simulation(
         gear=gear,
@@ -242,6 +306,11 @@ def simulate(
         final_y=ys[-1],
         status=status,
         steps_taken=taken,
+        # adaptive steps are not uniform in time: the moments come from the uniform samples
+        x_max=jnp.max(x[:-1], axis=0),
+        x_min=jnp.min(x[:-1], axis=0),
+        x_mean=jnp.mean(x[:-1], axis=0),
+        x_mean_square=jnp.mean(x[:-1] ** 2, axis=0),
     )
 
 

@@ -23,8 +23,9 @@ def test_simulate_writes_dataset_and_figure(tmp_path, capsys):
     assert ds.sizes["period"] == 34 and ds.sizes["time"] == 34 * 32
     assert ds.attrs["param_bearing_stiffness"] == 5e7 and ds.attrs["gear"] == 2 and ds.attrs["status"] == "ok"
     X = ds["Xm2"].values
-    np.testing.assert_allclose(float(ds["ppv_Xm2"]), X.max() - X.min())
-    np.testing.assert_allclose(float(ds["rms_Xm2"]), np.sqrt(np.mean(X**2)))
+    # PPV and RMS are taken over every step; the series holds 32 samples per period of them
+    assert X.max() - X.min() <= float(ds["ppv_Xm2"]) <= 1.01 * (X.max() - X.min())
+    np.testing.assert_allclose(float(ds["rms_Xm2"]), np.sqrt(np.mean(X**2)), rtol=1e-3)
     np.testing.assert_array_equal(ds["poincare_Xm2"].values, X[::32])
     assert fig.stat().st_size > 10_000
     assert "Xm2: PPV" in capsys.readouterr().out

@@ -1,7 +1,6 @@
 import numpy as np
 import pytest
 
-from jaxgear import measures
 from jaxgear.spectrum import amplitude_spectrum
 
 
@@ -19,10 +18,3 @@ def test_line_amplitudes_on_bins(window):
     if not window:
         others = np.delete(amp, [k1, k0])
         assert others.max() < 1e-12
-
-
-def test_ppv_and_rms():
-    x = np.array([[1.0, -2.0], [3.0, 2.0], [-1.0, 0.0]])
-    np.testing.assert_allclose(measures.ppv(x), [4.0, 4.0])
-    np.testing.assert_allclose(measures.rms(x), np.sqrt([11 / 3, 8 / 3]))
-    np.testing.assert_allclose(measures.rms_ac(x), np.std(x, axis=0))

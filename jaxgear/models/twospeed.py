@@ -87,6 +87,9 @@ class TwoSpeed(eqx.Module):
     load_torque: jax.Array  # N m
     rho: jax.Array  # (20,) rigid-body mode, rho_p = 1
     omega_c: jax.Array  # rad/s, natural frequency of the active mesh (X scaling)
+    linear_acceleration: jax.Array  # (20, 40) M^-1 [K_L, C_L], row 1 := row 4 (slaved theta_s)
+    external_acceleration: jax.Array  # (20,) M^-1 F_ext, row 1 := row 4
+    mesh_acceleration: jax.Array  # (20, 2) M^-1 G^T, row 1 := row 4
     input_speed: jax.Array  # rad/s, nominal pinion speed Omega_p
     smooth: bool = eqx.field(static=True)
     gate_damping: bool = eqx.field(static=True)
@@ -99,7 +102,20 @@ class TwoSpeed(eqx.Module):
     @property
     def external_force(self):
         """F_ext = T_m e_0 - T_load e_3 (generalised force, N m)."""
-        return jnp.zeros(N_DOF).at[MOTOR].set(self.motor_torque).at[VEHICLE].add(-self.load_torque)
+        return _external_force(self.motor_torque, self.load_torque)
+
+
+def _external_force(motor_torque, load_torque):
+    return jnp.zeros(N_DOF).at[MOTOR].set(motor_torque).at[VEHICLE].add(-load_torque)
+
+
+def linear_matrices(coupling_stiffness, coupling_damping, bearing_stiffness, bearing_damping):
+    """K_L and C_L (20 x 20) assembled from the four torsional couplings and the twelve bearing springs."""
+    D = jnp.asarray(INCIDENCE)
+    mask = jnp.asarray(TRANSLATION_MASK)
+    K = D.T @ (coupling_stiffness[:, None] * D) + jnp.diag(mask * bearing_stiffness)
+    C = D.T @ (coupling_damping[:, None] * D) + jnp.diag(mask * bearing_damping)
+    return K, C
 
 
 def check_gear(gear) -> int:
@@ -229,6 +245,9 @@ def assemble(p: Params, gear: int, rpm) -> TwoSpeed:
         f64(rho_v), f64(0.0), f64(0.0), f64(0.0),
     ])  # fmt: skip
     load_torque = p.motor_torque / rho_v if p.load_torque_model == "balanced" else p.load_torque
+    G = jnp.stack([G_n, G_0])
+    K_L, C_L = linear_matrices(coupling_stiffness, coupling_damping, f64(p.bearing_stiffness), f64(p.bearing_damping))
+    slave = lambda a: a[_SLAVE_SOURCE]  # noqa: E731
 
     return TwoSpeed(
         gear=n,
@@ -238,7 +257,7 @@ def assemble(p: Params, gear: int, rpm) -> TwoSpeed:
         coupling_damping=coupling_damping,
         bearing_stiffness=f64(p.bearing_stiffness),
         bearing_damping=f64(p.bearing_damping),
-        G=jnp.stack([G_n, G_0]),
+        G=G,
         mesh_stiffness=k0,
         mesh_damping=c_m,
         mesh_frequency=jnp.stack([w_hn, w_h0]),
@@ -255,6 +274,9 @@ def assemble(p: Params, gear: int, rpm) -> TwoSpeed:
         load_torque=f64(load_torque),
         rho=rho,
         omega_c=jnp.sqrt(k0[0] / m_e[0]),
+        linear_acceleration=slave(inv_mass[:, None] * jnp.concatenate([K_L, C_L], axis=1)),
+        external_acceleration=slave(inv_mass * _external_force(f64(p.motor_torque), f64(load_torque))),
+        mesh_acceleration=slave(inv_mass[:, None] * G.T),
         input_speed=2.0 * jnp.pi * f64(rpm) / 60.0,
         smooth=p.deadzone == "smooth",
         gate_damping=bool(p.gate_damping),
@@ -317,15 +339,17 @@ def vector_field(t, y, m: TwoSpeed):
     Units: t in s; q in rad / m; returns [qdot, qddot].
     """
     q, qdot = y[:N_DOF], y[N_DOF:]
-    # The same element forces that the third-law tests inspect; XLA fuses the sum.
-    acc = (forces(t, q, qdot, m).total() * m.inv_mass)[_SLAVE_SOURCE]
-    return jnp.concatenate([qdot[_SLAVE_SOURCE], acc])
+    # The linear part as one (20 x 40) product, assembled from the same elements as `forces`
+    # (tests check they agree): a few large ops instead of many small ones, which is what
+    # XLA's CPU backend runs fastest, batched or not.
+    ms = mesh_state(t, q, qdot, m)
+    acc = m.external_acceleration - m.linear_acceleration @ y - m.mesh_acceleration @ ms.force
+    return jnp.concatenate([qdot[:SLEEVE], qdot[PINION : PINION + 1], qdot[SLEEVE + 1 :], acc])
 
 
 def stiffness_matrix(m: TwoSpeed, contact=(1.0, 1.0)):
     """Linear stiffness K_L + sum_j c_j k_0j G_j G_j^T (20 x 20, N/m, N m/rad); `contact` selects meshes."""
-    D = jnp.asarray(INCIDENCE)
-    K = D.T @ (m.coupling_stiffness[:, None] * D) + jnp.diag(jnp.asarray(TRANSLATION_MASK) * m.bearing_stiffness)
+    K, _ = linear_matrices(m.coupling_stiffness, m.coupling_damping, m.bearing_stiffness, m.bearing_damping)
     return K + jnp.einsum("j,j,ja,jb->ab", jnp.asarray(contact), m.mesh_stiffness, m.G, m.G)
 
 

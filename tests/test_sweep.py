@@ -1,0 +1,107 @@
+"""Batched sweeps: the batch changes nothing, continuation shows proven hysteresis, chunks match one chain."""
+
+import numpy as np
+import pytest
+
+import jaxgear as jg
+from jaxgear.models.gear_pair import GearPairParams, non_impact_amplitude
+from jaxgear.params import ParameterError
+from jaxgear.sweep import bifurcation
+
+# Kahraman-Singh pair, softening backlash resonance: the non-impact branch (A < F_m) is exact
+PAIR = GearPairParams(damping_ratio=0.05, mean_force=0.1, force_amplitude=0.02)
+FREQ = np.linspace(0.6, 1.4, 41)
+
+
+@pytest.fixture(scope="module")
+def pair_both():
+    return bifurcation(PAIR, model="gear_pair", param="frequency", values=FREQ, sweep="both")
+
+
+def test_batched_point_equals_simulate():
+    rpm = np.array([3000.0, 3200.0, 17000.0])
+    ds = bifurcation(gear=2, rpm=rpm, transient=150, periods=68)
+    for i, r in enumerate(rpm):
+        sim = jg.simulate(gear=2, rpm=r, transient=150, periods=68)
+        np.testing.assert_allclose(ds["Xm2"].values[i], np.asarray(sim.poincare_X[:, 0]), rtol=0, atol=1e-10)
+        np.testing.assert_allclose(ds["Xm0_dot"].values[i], np.asarray(sim.poincare_Xdot[:, 1]), rtol=0, atol=1e-10)
+        np.testing.assert_allclose(float(ds["ppv_Xm2"][i]), float(sim.ppv[0]), rtol=1e-10)
+        np.testing.assert_allclose(float(ds["rms_Xm0"][i]), float(sim.rms[1]), rtol=1e-10)
+
+
+def test_forward_and_backward_sweeps_show_the_proven_hysteresis(pair_both):
+    A = non_impact_amplitude(PAIR, FREQ)
+    half_ppv = pair_both["ppv_X"].values / 2  # (direction, frequency)
+    no_impact = A < PAIR.mean_force  # the linear branch exists and is an attractor there
+    # wherever the forward sweep stays out of impact it follows the analytic branch exactly
+    fwd_linear = no_impact & (half_ppv[0] < PAIR.mean_force)
+    np.testing.assert_allclose(half_ppv[0][fwd_linear], A[fwd_linear], rtol=5e-3)
+    # hysteresis: a band where the backward sweep rides the impacting branch on top of an existing linear one
+    bistable = no_impact & (half_ppv[1] > 1.5 * A)
+    assert bistable.sum() >= 4
+    assert np.all(np.abs(half_ppv[0][bistable] - A[bistable]) < 5e-3 * A[bistable])
+    band = FREQ[bistable]
+    assert 0.75 < band.min() and band.max() < 0.95  # below the linear resonance: a softening system
+    # outside the band both directions agree
+    agree = ~bistable
+    np.testing.assert_allclose(half_ppv[0][agree], half_ppv[1][agree], rtol=1e-3)
+
+
+def test_ensemble_finds_both_attractors_in_the_band(pair_both):
+    ds = bifurcation(PAIR, model="gear_pair", param="frequency", values=np.array([0.7, 0.85, 1.3]),
+                     sweep="ensemble", members=16, seed=1)
+    np.testing.assert_array_equal(ds["n_attractors"].values, [1, 2, 1])
+
+
+def test_chunked_continuation_matches_one_chain_away_from_seams():
+    rpm = np.linspace(2000.0, 5000.0, 24)
+    kw = dict(gear=2, rpm=rpm, sweep="forward", transient=120, periods=68)
+    one = bifurcation(chunks=1, **kw)
+    three = bifurcation(chunks=3, overlap=3, **kw)
+    # each chunk restarts 3 points early from equilibrium; once its transient has passed,
+    # regular branches coincide with the single chain's
+    regular = (one["regime"].values != "irregular") & (three["regime"].values != "irregular")
+    assert regular.sum() >= 8
+    np.testing.assert_allclose(three["ppv_Xm2"].values[regular], one["ppv_Xm2"].values[regular], rtol=2e-3)
+    np.testing.assert_allclose(three["rms_Xm0"].values[regular], one["rms_Xm0"].values[regular], rtol=2e-4)
+
+
+def test_parameter_axis_and_two_dimensional_grid():
+    ds = bifurcation(gear=2, rpm=np.array([3000.0, 3500.0]), param="bearing_stiffness",
+                     values=np.array([1e7, 3.5e7, 1e8]), transient=60, periods=34)
+    assert ds["ppv_Xm2"].dims == ("bearing_stiffness", "rpm") and ds["Xm2"].shape == (3, 2, 34)
+    sim = jg.simulate(jg.Params(bearing_stiffness=1e8), gear=2, rpm=3500.0, transient=60, periods=34)
+    np.testing.assert_allclose(ds["Xm2"].values[2, 1], np.asarray(sim.poincare_X[:, 0]), atol=1e-10)
+
+
+def test_failed_points_are_flagged_and_masked_without_touching_the_rest():
+    # 48 steps per mesh period is stable at 12000 rpm (h = 1.2 us) but not at 3000 rpm (4.65 us)
+    ds = bifurcation(gear=2, rpm=np.array([3000.0, 12000.0]), steps=48, samples_per_period=16, transient=50,
+                     periods=20)
+    assert list(ds["status"].values) == ["diverged", "ok"]
+    assert np.isnan(ds["ppv_Xm2"].values[0]) and np.all(np.isnan(ds["Xm2"].values[0]))
+    assert np.isfinite(ds["ppv_Xm2"].values[1]) and ds["regime"].values[0] == "failed"
+    assert ds.attrs["n_failed"] == 1
+    # a continuation restarts from equilibrium after a failure
+    fwd = bifurcation(gear=2, rpm=np.array([3000.0, 12000.0, 12500.0]), steps=48, samples_per_period=16,
+                      transient=50, periods=20, sweep="forward")
+    assert list(fwd["status"].values) == ["diverged", "ok", "ok"]
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(rpm=[3000.0], sweep="sideways"), "is not a sweep mode"),
+        (dict(rpm=[3000.0], param="bering_stiffness", values=[1e7]), "did you mean 'bearing_stiffness'"),
+        (dict(rpm=[3000.0], param="bearing_stiffness", values=[-1.0]), "bearing_stiffness = array[1] N/m is not allowed"),
+        (dict(rpm=[3000.0], param="gear_teeth_2", values=[30.0]), "cannot be a sweep axis"),
+        (dict(rpm=[-3000.0]), "rpm"),
+        (dict(rpm=[3000.0], gear=3), "gear = 3 does not exist"),
+        (dict(rpm=None), "rpm is required"),
+        (dict(rpm=[3000.0], param="tvms_ratio"), "param and values go together"),
+    ],
+)
+def test_bad_sweeps_are_refused(kwargs, message):
+    with pytest.raises(ParameterError) as err:
+        bifurcation(**kwargs)
+    assert message in str(err.value)
