@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv run test clean
+.PHONY: venv run test bench clean
 
 venv: $(STAMP)
 
@@ -15,10 +15,16 @@ $(STAMP): pyproject.toml requirements.txt
 	$(BIN)/python -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
-# Main job: the paper's second gear at 4246 rpm (until the sweep lands).
+# Main job: the paper's second-gear bifurcation map (Figs. 11, 13), both directions, 200 speeds,
+# and one operating point in detail (Figs. 12, 14 style).
 run: venv
 	mkdir -p results
+	$(BIN)/jaxgear bifurcation --gear 2 --rpm 1000:20000:200 --sweep both --out results/gear2_bifurcation.nc --plot results/gear2_bifurcation.png
 	$(BIN)/jaxgear simulate --gear 2 --rpm 4246 --out results/gear2_4246rpm.nc --plot results/gear2_4246rpm.png
+
+# Speed: the paper's Fig. 11 at 1024 speeds, both directions (benchmarks/results/latest.json).
+bench: venv
+	$(BIN)/python benchmarks/bifurcation_bench.py 1024
 
 test: venv
 	$(BIN)/python -m pytest -q

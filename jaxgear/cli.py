@@ -112,20 +112,22 @@ def parse_axis(text: str, name: str):
     import numpy as np
 
     parts = text.split(":")
+    log = len(parts) == 4 and parts[3] == "log"
     try:
         if len(parts) == 1:
             return np.array([float(parts[0])])
-        if len(parts) in (3, 4) and (len(parts) == 3 or parts[3] == "log"):
+        if len(parts) == 3 or log:
             a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
-            if n < 1:
-                raise ValueError
-            if len(parts) == 4:
-                if a <= 0 or b <= 0:
-                    raise ParameterError(f"{name} {text!r}: a log-spaced axis needs positive end points")
-                return np.geomspace(a, b, n)
-            return np.linspace(a, b, n)
+        else:
+            a = b = n = None
     except ValueError:
-        pass
+        a = b = n = None
+    if n is not None and n >= 1:
+        if not log:
+            return np.linspace(a, b, n)
+        if a > 0 and b > 0:
+            return np.geomspace(a, b, n)
+        raise ParameterError(f"{name} {text!r}: a log-spaced axis needs positive end points")
     raise ParameterError(f"{name} {text!r} is not a value or a range A:B:N[:log] (N points from A to B inclusive)")
 
 

@@ -3,9 +3,9 @@
 `bifurcation(...)` integrates every point of a (parameter x speed) grid with the
 fixed-step engine of `jaxgear.integrate` (the same computation as `simulate`),
 discards transients and keeps, per point, the Poincare samples of the
-dimensionless mesh displacements (X, Xdot once per mesh period) and PPV/RMS from
-`samples_per_period` samples per period. Memory grows with the samples kept,
-never with the steps taken.
+dimensionless mesh displacements (X, Xdot once per mesh period) and PPV/RMS over
+every step of the record. Memory grows with the samples kept, never with the
+steps taken.
 
 Sweep modes:
 
@@ -167,7 +167,6 @@ def bifurcation(
     transient: int | None = None,
     periods: int | None = None,
     steps: int | None = None,
-    samples_per_period: int = 32,
     chunks: int | None = None,
     overlap: int = 8,
     members: int = 8,
@@ -208,8 +207,9 @@ def bifurcation(
         _check_sweepable(spec, param)
         params.replace(**{param: values})  # validates every value, one-line error naming the field
     n_r, n_v = len(rpm), (len(values) if values is not None else 1)
-    if samples_per_period < 1 or (steps is not None and (steps < 1 or steps % samples_per_period)):
-        raise ParameterError(f"steps = {steps} is not allowed: must be a positive multiple of samples_per_period = {samples_per_period}")
+    if steps is not None and steps < 1:
+        raise ParameterError(f"steps = {steps} is not allowed: must be >= 1 step per period")
+    samples_per_period = 1  # sweeps keep Poincare samples and per-step extrema/moments, no series
 
     grid = _make_grid(spec, params, gear, rpm, values, param, transient, steps, samples_per_period)
     n_record = spec.record_periods(params, gear) if periods is None else int(periods)
@@ -255,7 +255,6 @@ def _make_grid(spec, params, gear, rpm, values, param, transient, steps, samples
     shape = (n_v, len(rpm))
     if steps is None:
         s = spec.steps_per_period(params, gear, rpm)
-        s = samples * np.ceil(s / samples).astype(np.int64)
     else:
         s = np.full(len(rpm), int(steps))
     if transient is None:
@@ -407,7 +406,7 @@ def _dataset(spec, params, gear, rpm, param, values, res: dict, names, sweep, di
         counts = np.array(counts).reshape(ok.shape[:-1])
         data["n_attractors"] = (lead_dims, shape(counts), {"long_name": "distinct attractors among the members"})
         data["attractor"] = (dims, shape(np.array(members).reshape(ok.shape)), {"long_name": "attractor label of each member (-1 failed)"})
-    attrs = dict(model=spec.name, sweep=sweep, record_periods=n_record, samples_per_period=samples,
+    attrs = dict(model=spec.name, sweep=sweep, record_periods=n_record,
                  elapsed_s=elapsed, n_points=int(ok.size), n_failed=int((~ok).sum()),
                  steps_per_period_min=int(grid.steps.min()), steps_per_period_max=int(grid.steps.max()))
     if spec.has_speed:

@@ -88,3 +88,61 @@ def test_diverged_run_is_kept_and_flagged(tmp_path):
     assert proc.stderr.count("\n") == 1 and "diverged" in proc.stderr
     ds = xr.open_dataset(out, engine="scipy")
     assert ds.attrs["status"] == "diverged" and int(ds["status"]) == 1 and np.isnan(float(ds["ppv_Xm2"]))
+
+
+def test_bifurcation_command_writes_dataset_and_figure(tmp_path, capsys):
+    out, fig = tmp_path / "bif.nc", tmp_path / "bif.png"
+    code = main(["bifurcation", "--gear", "2", "--rpm", "3000:3600:3", "--sweep", "both", "--transient-periods", "40",
+                 "--periods", "34", "--out", str(out), "--plot", str(fig)])
+    assert code == 0
+    ds = xr.open_dataset(out, engine="scipy")
+    assert ds["Xm2"].dims == ("direction", "rpm", "sample") and ds.sizes["sample"] == 34
+    assert list(ds["direction"].values) == ["forward", "backward"]
+    for name in ("ppv_Xm2", "rms_Xm2", "ppv_Xm0", "rms_Xm0", "regime", "status"):
+        assert name in ds
+    assert fig.stat().st_size > 10_000
+    assert "6 points (both)" in capsys.readouterr().out
+
+
+def test_bifurcation_over_a_parameter_and_the_gear_pair(tmp_path):
+    out = tmp_path / "tvms.nc"
+    assert main(["bifurcation", "--rpm", "11100", "--param", "tvms_ratio", "--values", "5:20:3", "--transient-periods",
+                 "30", "--periods", "34", "--out", str(out)]) == 0
+    ds = xr.open_dataset(out, engine="scipy")
+    assert ds["ppv_Xm2"].dims == ("tvms_ratio", "rpm")
+    np.testing.assert_allclose(ds["tvms_ratio"].values, [5.0, 12.5, 20.0])
+    gp = tmp_path / "gp.nc"
+    assert main(["bifurcation", "--model", "gear_pair", "--param", "frequency", "--values", "0.5:1.5:5", "--sweep",
+                 "forward", "--set", "damping_ratio=0.1", "--out", str(gp)]) == 0
+    ds = xr.open_dataset(gp, engine="scipy")
+    assert ds["ppv_X"].dims == ("frequency",) and ds.attrs["param_damping_ratio"] == 0.1
+
+
+def test_failed_points_exit_non_zero_only_when_strict(tmp_path, capsys):
+    args = ["bifurcation", "--rpm", "3000:12000:2", "--steps", "48", "--transient-periods", "20", "--periods", "10",
+            "--out", str(tmp_path / "f.nc")]
+    assert main(args) == 0
+    assert "1 of 2 points diverged" in capsys.readouterr().err
+    assert main(args + ["--strict"]) == 3
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["bifurcation", "--rpm", "1000:2000", "--out", "x.nc"], "is not a value or a range A:B:N"),
+        (["bifurcation", "--rpm", "1000:2000:0", "--out", "x.nc"], "is not a value or a range"),
+        (["bifurcation", "--rpm", "3000", "--param", "tvms_ratio", "--values", "-1:5:3:log", "--out", "x.nc"],
+         "log-spaced axis needs positive end points"),
+        (["bifurcation", "--rpm", "3000", "--sweep", "up", "--out", "x.nc"], "is not a sweep mode"),
+        (["bifurcation", "--model", "gearpair", "--param", "frequency", "--values", "1", "--out", "x.nc"],
+         "model = 'gearpair' does not exist"),
+        (["bifurcation", "--model", "gear_pair", "--rpm", "3000", "--out", "x.nc"], "has no input speed"),
+        (["bifurcation", "--rpm", "3000", "--param", "backlash", "--values", "0:1e-4:3", "--out", "x.nc"],
+         "backlash = array[3] m is not allowed: must be > 0"),
+    ],
+)
+def test_bifurcation_mistakes_give_one_line(args, message, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1

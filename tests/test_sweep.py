@@ -76,14 +76,14 @@ def test_parameter_axis_and_two_dimensional_grid():
 
 def test_failed_points_are_flagged_and_masked_without_touching_the_rest():
     # 48 steps per mesh period is stable at 12000 rpm (h = 1.2 us) but not at 3000 rpm (4.65 us)
-    ds = bifurcation(gear=2, rpm=np.array([3000.0, 12000.0]), steps=48, samples_per_period=16, transient=50,
+    ds = bifurcation(gear=2, rpm=np.array([3000.0, 12000.0]), steps=48, transient=50,
                      periods=20)
     assert list(ds["status"].values) == ["diverged", "ok"]
     assert np.isnan(ds["ppv_Xm2"].values[0]) and np.all(np.isnan(ds["Xm2"].values[0]))
     assert np.isfinite(ds["ppv_Xm2"].values[1]) and ds["regime"].values[0] == "failed"
     assert ds.attrs["n_failed"] == 1
     # a continuation restarts from equilibrium after a failure
-    fwd = bifurcation(gear=2, rpm=np.array([3000.0, 12000.0, 12500.0]), steps=48, samples_per_period=16,
+    fwd = bifurcation(gear=2, rpm=np.array([3000.0, 12000.0, 12500.0]), steps=48,
                       transient=50, periods=20, sweep="forward")
     assert list(fwd["status"].values) == ["diverged", "ok", "ok"]
 
