@@ -77,18 +77,23 @@ def attractor_features(Y: np.ndarray) -> np.ndarray:
 def count_attractors(runs: np.ndarray, ok: np.ndarray, tol: float = 0.1) -> tuple[int, np.ndarray]:
     """Cluster the K runs of one point (K, P, k) into attractors; returns (count, label per run, -1 failed).
 
-    Two runs share an attractor when every quantile of their Poincare sets agrees within `tol`
-    (in units of X, the half backlash): phase shifts along the same orbit do not matter, and
-    the sampling spread of one chaotic attractor over a 300-period record stays below it.
+    Two runs share an attractor when every quantile of their Poincare sets agrees within
+    tol + 1.5 R / sqrt(P) (in units of X, the half backlash), R the larger 5-95 % range of the
+    two: phase shifts along one orbit do not matter (quantiles ignore order), a periodic orbit
+    (R ~ 0) must match to `tol`, and a chaotic set is allowed the sampling scatter of quantiles
+    of P points (about R sqrt(q(1-q)/P) each, so 1.5 R/sqrt(P) bounds the largest of 20).
     """
     labels = np.full(runs.shape[0], -1)
     centres: list[np.ndarray] = []
+    P = runs.shape[1]
+    spread = lambda f: np.max(f.reshape(10, -1)[-1] - f.reshape(10, -1)[0])  # noqa: E731
     for i, (Y, good) in enumerate(zip(runs, ok)):
         if not good:
             continue
         f = attractor_features(Y)
         for c, centre in enumerate(centres):
-            if np.max(np.abs(f - centre)) <= tol:
+            allowance = tol + 1.5 * max(spread(f), spread(centre)) / np.sqrt(P)
+            if np.max(np.abs(f - centre)) <= allowance:
                 labels[i] = c
                 break
         else:
