@@ -16,10 +16,10 @@ $(STAMP): pyproject.toml requirements.txt
 	touch $(STAMP)
 
 # Main job: the paper's second-gear bifurcation map (Figs. 11, 13), both directions, 200 speeds,
-# and one operating point in detail (Figs. 12, 14 style).
+# with the maximal Lyapunov exponent of every point, and one operating point in detail.
 run: venv
 	mkdir -p results
-	$(BIN)/jaxgear bifurcation --gear 2 --rpm 1000:20000:200 --sweep both --out results/gear2_bifurcation.nc --plot results/gear2_bifurcation.png
+	$(BIN)/jaxgear bifurcation --gear 2 --rpm 1000:20000:200 --sweep both --lyapunov --out results/gear2_bifurcation.nc --plot results/gear2_bifurcation.png
 	$(BIN)/jaxgear simulate --gear 2 --rpm 4246 --out results/gear2_4246rpm.nc --plot results/gear2_4246rpm.png
 
 # Speed: the paper's Fig. 11 at 1024 speeds, both directions (benchmarks/results/latest.json).

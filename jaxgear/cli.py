@@ -150,6 +150,7 @@ def bifurcation(
     out: Path = typer.Option(..., "--out", help="netCDF file to write."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Figure to write."),
     strict: bool = typer.Option(False, "--strict", help="Exit non-zero if any point failed."),
+    lyapunov: bool = typer.Option(False, "--lyapunov", help="Also propagate the maximal Lyapunov exponent."),
 ):
     """Bifurcation diagram, PPV and RMS over speeds and/or a parameter, in one compiled sweep."""
     from jaxgear import io
@@ -164,7 +165,7 @@ def bifurcation(
     axis_values = parse_axis(values, "--values") if values is not None else None
     ds = run(p, model=model, gear=gear, rpm=rpm_values, param=param, values=axis_values, sweep=sweep,
              transient=transient_periods, periods=periods, steps=steps, chunks=chunks, overlap=overlap,
-             members=members)
+             members=members, lyapunov=lyapunov)
     io.write_netcdf(ds, out)
     typer.echo(f"{ds.attrs['n_points']} points ({sweep}) in {ds.attrs['elapsed_s']:.1f} s; "
                f"{ds.attrs['n_failed']} failed; wrote {out}")
@@ -178,6 +179,28 @@ def bifurcation(
                    "values masked); try more --steps", err=True)
         if strict:
             raise typer.Exit(EXIT_FAILED)
+
+
+@app.command("lyapunov")
+def lyapunov_command(
+    model: str = typer.Option("twospeed", "--model", help="twospeed (default) or gear_pair."),
+    gear: int = typer.Option(2, "--gear", help="Engaged gear: 1 or 2 (twospeed)."),
+    rpm: Optional[str] = typer.Option(None, "--rpm", help="Speeds: A:B:N or R."),
+    param: Optional[str] = typer.Option(None, "--param", help="A second axis: any numeric parameter."),
+    values: Optional[str] = typer.Option(None, "--values", help="Its values: A:B:N[:log] or one value."),
+    config: Optional[Path] = ConfigOpt,
+    set_: list[str] = SetOpt,
+    transient_periods: Optional[int] = typer.Option(None, "--transient-periods", help="Periods discarded per point."),
+    periods: Optional[int] = typer.Option(None, "--periods", help="Periods the exponent is averaged over."),
+    steps: Optional[int] = typer.Option(None, "--steps", help="Steps per period."),
+    out: Path = typer.Option(..., "--out", help="netCDF file to write."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Figure to write."),
+    strict: bool = typer.Option(False, "--strict", help="Exit non-zero if any point failed."),
+):
+    """Maximal Lyapunov exponent over speeds (every point from equilibrium): mle (1/s) and mle_per_period."""
+    bifurcation(model=model, gear=gear, rpm=rpm, sweep="independent", param=param, values=values, config=config,
+                set_=set_, transient_periods=transient_periods, periods=periods, steps=steps, chunks=None, overlap=8,
+                members=1, out=out, plot=plot, strict=strict, lyapunov=True)
 
 
 def _check_image(plot):

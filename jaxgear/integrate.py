@@ -59,10 +59,11 @@ class Record(NamedTuple):
     final_state: jax.Array  # state at t0 + P T
     final_time: jax.Array
     finite: jax.Array  # bool: every step finite and within `bound`
+    log_stretch: jax.Array | None  # (P,) log of the tangent's growth over each period (if tangent given)
 
 
 def record(f, observe, args, y, t0, period, steps, n_periods: int, samples: int = 1, *, keep_series=False,
-           keep_states=False, bound=jnp.inf, solver_name="rk4") -> Record:
+           keep_states=False, bound=jnp.inf, solver_name="rk4", tangent=None, project=None, norm=None) -> Record:
     """Integrate `n_periods` periods of length `period` with `steps` (may be traced) steps per period.
 
     Extrema and moments of the observable are taken at every step (so PPV sees the true
@@ -70,6 +71,11 @@ def record(f, observe, args, y, t0, period, steps, n_periods: int, samples: int 
     the stepping). The series, if kept, holds `samples` equally spaced points per period
     (`steps` must then be a multiple of `samples`), the first on the stroboscopic section.
     `bound` flags |observable| beyond it as a divergence (NaN and inf always are).
+
+    With `tangent` (a state-shaped vector) the derivative of each step map is applied to it as
+    well (`jax.linearize`, Benettin), and at the end of every period it is projected
+    (`project(v)`), measured (`norm(v)`: a linear scaling, Euclidean by default) and renormalised;
+    `log_stretch` holds the logarithms of the growth factors (MLE = sum / (P period)).
     """
     solver = solvers.get_solver(solver_name, adaptive=False)
     term = diffrax.ODETerm(f)
@@ -77,8 +83,12 @@ def record(f, observe, args, y, t0, period, steps, n_periods: int, samples: int 
     sub = steps // samples
     n_state = y.shape[0]
 
+    scale = (lambda v: v) if norm is None else norm
+    proj = (lambda v: v) if project is None else project
+    with_tangent = tangent is not None
+
     def one_period(carry, p):
-        y, stats, ok = carry
+        y, stats, ok, v = carry
         t_start = t0 + p * period
         value, rate = observe(t_start, y, args)
         k = value.shape[0]
@@ -86,28 +96,38 @@ def record(f, observe, args, y, t0, period, steps, n_periods: int, samples: int 
                jnp.zeros((samples, n_state if keep_states else 0)).at[0].set(y if keep_states else jnp.zeros(0)))
 
         def body(i, c):
-            y, state, stats, ok, buf = c
+            y, state, stats, ok, buf, v = c
             t = t_start + i * h
-            y, _, _, state, _ = solver.step(term, t, t + h, y, args, state, made_jump=False)
-            v, r = observe(t + h, y, args)
+            if with_tangent:
+                y, lin = jax.linearize(lambda z: solver.step(term, t, t + h, z, args, None, made_jump=False)[0], y)
+                v = lin(v)
+            else:
+                y, _, _, state, _ = solver.step(term, t, t + h, y, args, state, made_jump=False)
+            val, r = observe(t + h, y, args)
             mx, mn, s1, s2 = stats
-            stats = (jnp.maximum(mx, v), jnp.minimum(mn, v), s1 + v, s2 + v * v)
-            ok = ok & jnp.all(jnp.abs(v) < bound)  # False for NaN too; the final state is checked whole
+            stats = (jnp.maximum(mx, val), jnp.minimum(mn, val), s1 + val, s2 + val * val)
+            ok = ok & jnp.all(jnp.abs(val) < bound)  # False for NaN too; the final state is checked whole
             if keep_series:
                 j = (i + 1) // sub
                 take = ((i + 1) % sub == 0) & (j < samples)
 
                 def store(b):
                     jj = jnp.minimum(j, samples - 1)
-                    return (b[0].at[jj].set(v), b[1].at[jj].set(r),
+                    return (b[0].at[jj].set(val), b[1].at[jj].set(r),
                             b[2].at[jj].set(y) if keep_states else b[2])
 
                 buf = jax.lax.cond(take, store, lambda b: b, buf)
-            return y, state, stats, ok, buf
+            return y, state, stats, ok, buf, v
 
         state = solver.init(term, t_start, t_start + h, y, args)
-        y, _, stats, ok, buf = jax.lax.fori_loop(0, steps, body, (y, state, stats, ok, buf))
-        return (y, stats, ok), ((value, rate, y_head(carry[0])), buf if keep_series else None)
+        y, _, stats, ok, buf, v = jax.lax.fori_loop(0, steps, body, (y, state, stats, ok, buf, v))
+        log_growth = jnp.zeros(())
+        if with_tangent:
+            v = proj(v)
+            size = jnp.linalg.norm(scale(v))
+            log_growth = jnp.log(size)
+            v = v / size
+        return (y, stats, ok, v), ((value, rate, y_head(carry[0]), log_growth), buf if keep_series else None)
 
     def y_head(y):
         return y if keep_states else None
@@ -115,8 +135,13 @@ def record(f, observe, args, y, t0, period, steps, n_periods: int, samples: int 
     value0, _ = observe(t0, y, args)
     big = jnp.full_like(value0, jnp.inf)
     zero = jnp.zeros_like(value0)
-    init = (y, (-big, big, zero, zero), jnp.array(True))
-    (y_end, (mx, mn, s1, s2), ok), ((pv, pr, ps), series) = jax.lax.scan(one_period, init, jnp.arange(n_periods))
+    v0 = jnp.zeros(0)
+    if with_tangent:
+        v0 = proj(jnp.asarray(tangent, dtype=y.dtype))
+        v0 = v0 / jnp.linalg.norm(scale(v0))
+    init = (y, (-big, big, zero, zero), jnp.array(True), v0)
+    (y_end, (mx, mn, s1, s2), ok, _), ((pv, pr, ps, logs), series) = jax.lax.scan(one_period, init,
+                                                                                  jnp.arange(n_periods))
     n = n_periods * steps
     flat = lambda a: a.reshape((n_periods * samples,) + a.shape[2:])  # noqa: E731
     return Record(
@@ -133,4 +158,5 @@ def record(f, observe, args, y, t0, period, steps, n_periods: int, samples: int 
         final_state=y_end,
         final_time=t0 + n_periods * period,
         finite=ok & jnp.all(jnp.isfinite(y_end)),
+        log_stretch=logs if with_tangent else None,
     )

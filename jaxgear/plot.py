@@ -82,8 +82,11 @@ def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
     sel = {d: 0 for d in other}
     directions = list(ds["direction"].values) if "direction" in ds.dims else [ds.attrs["sweep"]]
     colours = {"forward": "C0", "backward": "C3"}
-    fig, axes = plt.subplots(3, len(names), figsize=(6.5 * len(names), 9), sharex=True, squeeze=False,
-                             constrained_layout=True, gridspec_kw=dict(height_ratios=[3, 1, 1]))
+    with_mle = "mle" in ds
+    rows = 4 if with_mle else 3
+    fig, axes = plt.subplots(rows, len(names), figsize=(6.5 * len(names), 9 + 2 * with_mle), sharex=True,
+                             squeeze=False, constrained_layout=True,
+                             gridspec_kw=dict(height_ratios=[3, 1, 1] + [1] * with_mle))
     x = ds[axis].values
     for col, name in enumerate(names):
         for d, direction in enumerate(directions):
@@ -99,11 +102,20 @@ def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
                 ppv, rms = ppv.max("member"), rms.max("member")
             axes[1, col].plot(x, ppv.values, color=c, lw=1, label=direction)
             axes[2, col].plot(x, rms.values, color=c, lw=1, label=direction)
+            if with_mle:
+                mle = sub["mle"]
+                if "member" in mle.dims:
+                    mle = mle.max("member")
+                axes[3, col].plot(x, mle.values, color=c, lw=1, label=direction)
         for level in (-1, 1):
             axes[0, col].axhline(level, color="0.6", lw=0.6, ls="--")
         axes[0, col].set(ylabel=f"{name} (Poincare)", title=f"bifurcation diagram of {name}")
         axes[1, col].set(ylabel=f"PPV {name}")
-        axes[2, col].set(ylabel=f"RMS {name}", xlabel="input speed (rpm)" if axis == "rpm" else axis)
+        axes[2, col].set(ylabel=f"RMS {name}")
+        if with_mle:
+            axes[3, col].axhline(0.0, color="0.6", lw=0.6)
+            axes[3, col].set(ylabel=f"MLE ({ds['mle'].attrs['units']})")
+        axes[-1, col].set(xlabel="input speed (rpm)" if axis == "rpm" else axis)
         axes[1, col].legend(fontsize=8)
     where = ", ".join(f"{d} = {ds[d].values[0]:g}" for d in other)
     gear = f"gear {ds.attrs['gear']}, " if "gear" in ds.attrs else ""

@@ -55,10 +55,12 @@ class PointResult(eqx.Module):
     mean: jax.Array
     mean_square: jax.Array
     finite: jax.Array
+    log_stretch: jax.Array  # (P,) per-period log growth of the tangent ((0,) without Lyapunov)
+    period: jax.Array  # stroboscopic period (s, or tau for dimensionless models)
 
 
 def _point(spec: ModelSpec, gear, param, n_record, samples, params, x, y_start, phase_start, fresh, steps,
-           n_transient, key=None):
+           n_transient, key=None, lyapunov=False):
     """One operating point: assemble, (re)start, transient, record. Pure; vmapped and scanned.
 
     `steps` and `n_transient` must not be batched under `vmap`: a loop whose trip count differs
@@ -75,15 +77,18 @@ def _point(spec: ModelSpec, gear, param, n_record, samples, params, x, y_start, 
     T = spec.period(args)
     h = T / steps
     y = integrate.advance(spec.vector_field, args, y0, t0, h, n_transient * steps)
+    tangent = dict(tangent=spec.tangent_start(args), project=lambda v: spec.tangent_project(v, args),
+                   norm=lambda v: spec.tangent_norm(v, args)) if lyapunov else {}
     rec = integrate.record(spec.vector_field, spec.observe, args, y, t0 + n_transient * T, T, steps,
-                           n_record, samples, bound=spec.bound)
+                           n_record, samples, bound=spec.bound, **tangent)
+    logs = rec.log_stretch if lyapunov else jnp.zeros(0)
     out = PointResult(rec.poincare, rec.poincare_rate, rec.maximum, rec.minimum, rec.mean, rec.mean_square,
-                      rec.finite)
+                      rec.finite, logs, T)
     return out, rec.final_state, rec.final_time * rate, rec.finite
 
 
 @eqx.filter_jit
-def _independent(spec_name, gear, param, n_record, samples, params, xs, steps, transient, keys=None):
+def _independent(spec_name, gear, param, n_record, samples, lyapunov, params, xs, steps, transient, keys=None):
     """xs leaves (batches, B); steps, transient (batches,): lax.map over batches, vmap within one."""
     spec = get_model(spec_name)
 
@@ -92,7 +97,7 @@ def _independent(spec_name, gear, param, n_record, samples, params, xs, steps, t
 
         def one(x1, k1):
             zero = jnp.zeros_like(spec.initial_state(spec.assemble(params, gear, x1["rpm"])))
-            return _point(spec, gear, param, n_record, samples, params, x1, zero, 0.0, True, n, tr, k1)[0]
+            return _point(spec, gear, param, n_record, samples, params, x1, zero, 0.0, True, n, tr, k1, lyapunov)[0]
 
         return jax.vmap(one)(x, key)
 
@@ -100,7 +105,7 @@ def _independent(spec_name, gear, param, n_record, samples, params, xs, steps, t
 
 
 @eqx.filter_jit
-def _continuation(spec_name, gear, param, n_record, samples, params, xs, steps, transient):
+def _continuation(spec_name, gear, param, n_record, samples, lyapunov, params, xs, steps, transient):
     """Chains of continuation: xs leaves (chains, L, lanes); steps, transient (chains, L).
 
     lax.map over chains (each its own loop bounds), lax.scan along a chain, vmap over the
@@ -119,7 +124,8 @@ def _continuation(spec_name, gear, param, n_record, samples, params, xs, steps, 
             fresh = is_first | ~ok_prev
 
             def one(x1, y1, ph1, fr1):
-                return _point(spec, gear, param, n_record, samples, params, x1, y1, ph1, fr1, n, tr)
+                return _point(spec, gear, param, n_record, samples, params, x1, y1, ph1, fr1, n, tr,
+                              lyapunov=lyapunov)
 
             out, y_end, phase_end, ok = jax.vmap(one)(x, y_prev, phase_prev, fresh)
             return (y_end, phase_end, ok, jnp.array(False)), out
@@ -173,6 +179,7 @@ def bifurcation(
     seed: int = 0,
     batch_size: int = 64,
     attractor_tolerance: float = 0.1,
+    lyapunov: bool = False,
 ) -> xr.Dataset:
     """Bifurcation data over speeds `rpm` (twospeed) and/or values of parameter `param`.
 
@@ -181,6 +188,11 @@ def bifurcation(
     samples of each observable (`Xm2`, `Xm0`, or `X` for the gear pair) and their rates,
     `ppv_*`, `rms_*`, `mean_*`, `regime`, `period`, `status` and, for `ensemble`,
     `n_attractors`. Failed points are NaN with status 'diverged'; the rest are untouched.
+
+    With `lyapunov`, the maximal Lyapunov exponent is propagated alongside (`jax.linearize` of
+    each step, renormalised every period, rigid mode projected out, scaled norm of MODEL.md
+    Sec. 5) over the record: `mle` (1/s; 1/tau for dimensionless models), `mle_per_period`, and
+    `regime` becomes 'chaotic' where the exponent says so.
     """
     spec = get_model(model)
     params = spec.params_cls() if params is None else params
@@ -223,7 +235,7 @@ def bifurcation(
         if K < 1:
             raise ParameterError(f"members = {members} is not allowed: must be >= 1")
         res = _run_independent(spec, params_arr, gear, param, grid, n_record, samples_per_period, K, seed,
-                               batch_size)
+                               batch_size, lyapunov)
         if sweep == "independent":
             res = {k: a[:, :, :, 0] for k, a in res.items()}
         directions = None
@@ -231,11 +243,11 @@ def bifurcation(
         directions = ("forward", "backward") if sweep == "both" else (sweep,)
         along_rpm = n_r > 1 or n_v == 1
         res = _run_chains(spec, params_arr, gear, param, grid, n_record, samples_per_period, directions, along_rpm,
-                          chunks, overlap)
+                          chunks, overlap, lyapunov)
     elapsed = time.perf_counter() - started
     names = spec.observables(gear)
     return _dataset(spec, params, gear, rpm, param, values, res, names, sweep, directions, n_record,
-                    samples_per_period, grid, elapsed, attractor_tolerance)
+                    samples_per_period, grid, elapsed, attractor_tolerance, lyapunov)
 
 
 def _check_sweepable(spec, param):
@@ -267,7 +279,7 @@ def _make_grid(spec, params, gear, rpm, values, param, transient, steps, samples
     return _Grid(rpm=rpm, values=values, steps=b(s), transient_fresh=b(tf), transient_continued=b(tc))
 
 
-def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed, batch_size):
+def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed, batch_size, lyapunov):
     """Group points by steps per period into batches of equal loop bounds; one compiled lax.map over batches."""
     n_v, n_r = grid.shape
     iv, ir = np.meshgrid(np.arange(n_v), np.arange(n_r), indexing="ij")
@@ -290,7 +302,7 @@ def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed
     keys = None
     if K > 1:
         keys = jax.random.split(jax.random.key(seed), safe.size).reshape(safe.shape)
-    out = _as_dict(_independent(spec.name, gear, param, n_record, samples, params, xs,
+    out = _as_dict(_independent(spec.name, gear, param, n_record, samples, lyapunov, params, xs,
                                 jnp.asarray(b_steps), jnp.asarray(b_trans), keys))
     res = {}
     valid = batches >= 0
@@ -302,7 +314,8 @@ def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed
     return res
 
 
-def _run_chains(spec, params, gear, param, grid, n_record, samples, directions, along_rpm, chunks, overlap):
+def _run_chains(spec, params, gear, param, grid, n_record, samples, directions, along_rpm, chunks, overlap,
+                lyapunov):
     n_v, n_r = grid.shape
     n_axis, n_lanes = (n_r, n_v) if along_rpm else (n_v, n_r)
     chunks = int(max(1, min(chunks or 1, n_axis)))
@@ -334,8 +347,8 @@ def _run_chains(spec, params, gear, param, grid, n_record, samples, directions, 
     steps = grid.steps[iv[..., 0], ir[..., 0]]
     transient = grid.transient_continued[iv[..., 0], ir[..., 0]].copy()
     transient[:, 0] = grid.transient_fresh[iv[:, 0, 0], ir[:, 0, 0]]
-    out = _as_dict(_continuation(spec.name, gear, param, n_record, samples, params, xs, jnp.asarray(steps),
-                                 jnp.asarray(transient)))
+    out = _as_dict(_continuation(spec.name, gear, param, n_record, samples, lyapunov, params, xs,
+                                 jnp.asarray(steps), jnp.asarray(transient)))
     res = {}
     sel = np.nonzero(keep)
     d_idx = np.asarray(dirs)[sel[0]]
@@ -351,7 +364,7 @@ def _as_dict(res: PointResult) -> dict[str, np.ndarray]:
 
 
 def _dataset(spec, params, gear, rpm, param, values, res: dict, names, sweep, directions, n_record, samples,
-             grid, elapsed, attractor_tolerance):
+             grid, elapsed, attractor_tolerance, lyapunov):
     """res: arrays of shape (direction, n_values, n_rpm, [member], ...)."""
     ok = np.asarray(res["finite"], dtype=bool)
     lead_dims, coords = [], {}
@@ -393,9 +406,19 @@ def _dataset(spec, params, gear, rpm, param, values, res: dict, names, sweep, di
     labels = [classify.classify(y, bool(g)) for y, g in zip(flat_Y, flat_ok)]
     regime = np.array([classify.regime_label(*lab) for lab in labels], dtype=object).reshape(ok.shape)
     period = np.array([lab[1] for lab in labels]).reshape(ok.shape)
+    if lyapunov:
+        per_period = np.where(ok, res["log_stretch"].sum(axis=-1) / n_record, np.nan)
+        mle = per_period / res["period"]
+        chaotic = np.asarray(spec.chaos_threshold(np.nan_to_num(mle), np.nan_to_num(per_period))) & ok
+        regime = np.where(chaotic, "chaotic", regime)
+        unit = "1/s" if spec.has_speed else "1/tau"
+        dims_l = lead_dims + member_dims
+        data["mle"] = (dims_l, shape(mle), {"units": unit, "long_name": "maximal Lyapunov exponent over the record"})
+        data["mle_per_period"] = (dims_l, shape(per_period), {"units": "1", "long_name": "mle x forcing period"})
     status = np.where(ok, "ok", "diverged").astype(object)
     dims = lead_dims + member_dims
-    data["regime"] = (dims, shape(regime).astype(str), {"long_name": "periodic-n | quasi-periodic | irregular | failed"})
+    data["regime"] = (dims, shape(regime).astype(str),
+                      {"long_name": "periodic-n | quasi-periodic | irregular | chaotic (with mle) | failed"})
     data["period"] = (dims, shape(period), {"long_name": "period of the Poincare sequence in forcing periods (0: none)"})
     data["status"] = (dims, shape(status).astype(str), {"long_name": "ok | diverged"})
     if ensemble:
@@ -406,7 +429,7 @@ def _dataset(spec, params, gear, rpm, param, values, res: dict, names, sweep, di
         counts = np.array(counts).reshape(ok.shape[:-1])
         data["n_attractors"] = (lead_dims, shape(counts), {"long_name": "distinct attractors among the members"})
         data["attractor"] = (dims, shape(np.array(members).reshape(ok.shape)), {"long_name": "attractor label of each member (-1 failed)"})
-    attrs = dict(model=spec.name, sweep=sweep, record_periods=n_record,
+    attrs = dict(model=spec.name, sweep=sweep, record_periods=n_record, lyapunov=int(lyapunov),
                  elapsed_s=elapsed, n_points=int(ok.size), n_failed=int((~ok).sum()),
                  steps_per_period_min=int(grid.steps.min()), steps_per_period_max=int(grid.steps.max()))
     if spec.has_speed:

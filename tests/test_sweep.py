@@ -105,3 +105,20 @@ def test_bad_sweeps_are_refused(kwargs, message):
     with pytest.raises(ParameterError) as err:
         bifurcation(**kwargs)
     assert message in str(err.value)
+
+
+def test_lyapunov_exponent_of_the_linear_branch_is_minus_zeta():
+    # on the non-impact branch with constant stiffness the pair is a damped linear oscillator:
+    # both exponents are -zeta (per unit tau), whatever the forcing
+    ds = bifurcation(PAIR, model="gear_pair", param="frequency", values=np.array([0.6, 1.3]), lyapunov=True,
+                     periods=400)
+    np.testing.assert_allclose(ds["mle"].values, -PAIR.damping_ratio, rtol=1e-3)
+    assert list(ds["regime"].values) == ["periodic-1", "periodic-1"]
+
+
+def test_gearbox_exponent_separates_regular_and_chaotic_points():
+    ds = bifurcation(gear=2, rpm=np.array([2000.0, 8000.0]), lyapunov=True)
+    mle = ds["mle"].values
+    assert mle[0] < 0 and mle[1] > 1000  # MODEL.md Sec. 7: ~ -40 1/s regular, 3200 1/s at 8000 rpm
+    assert ds["regime"].values[1] == "chaotic" and ds["regime"].values[0].startswith("periodic")
+    np.testing.assert_allclose(ds["mle_per_period"].values, mle * 60 / (86 * np.array([2000.0, 8000.0])), rtol=1e-12)

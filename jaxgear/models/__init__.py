@@ -42,6 +42,10 @@ class ModelSpec:
     transient_periods: Callable[[Any, int, np.ndarray, bool], np.ndarray]
     record_periods: Callable[[Any, int], int]
     bound: float  # |X| beyond this is a divergence
+    tangent_start: Callable  # (args) -> initial tangent for the maximal Lyapunov exponent
+    tangent_project: Callable  # (v, args) -> v with neutral directions removed
+    tangent_norm: Callable  # (v, args) -> scaled v whose Euclidean norm measures growth
+    chaos_threshold: Callable  # (mle, mle_per_period) -> bool: chaotic
 
 
 # --- twospeed ---------------------------------------------------------------
@@ -97,6 +101,11 @@ TWOSPEED = ModelSpec(
     transient_periods=_ts_transient,
     record_periods=_ts_record,
     bound=1e4,
+    tangent_start=lambda m: jnp.concatenate([m.G[0] / jnp.sum(m.G[0] ** 2) * m.backlash, jnp.zeros(twospeed.N_DOF)]),
+    tangent_project=twospeed.project_tangent,
+    tangent_norm=twospeed.scaled_tangent,
+    # MODEL.md Sec. 6: regular motion gives -4 to -60 1/s with finite-time scatter of ~10 1/s
+    chaos_threshold=lambda mle, per_period: (per_period > 0.01) & (mle > 50.0),
 )
 
 # --- gear_pair ----------------------------------------------------------------
@@ -123,6 +132,10 @@ GEAR_PAIR = ModelSpec(
     transient_periods=lambda p, gear, rpm, cont: np.full(np.shape(np.atleast_1d(rpm)), 150 if cont else 300, dtype=np.int64),
     record_periods=lambda p, gear: 128,
     bound=1e6,
+    tangent_start=lambda m: jnp.array([1.0, 0.0]),
+    tangent_project=lambda v, m: v,
+    tangent_norm=lambda v, m: v,
+    chaos_threshold=lambda mle, per_period: per_period > 0.01,
 )
 
 MODELS = {spec.name: spec for spec in (TWOSPEED, GEAR_PAIR)}

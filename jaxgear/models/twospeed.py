@@ -91,6 +91,7 @@ class TwoSpeed(eqx.Module):
     external_acceleration: jax.Array  # (20,) M^-1 F_ext, row 1 := row 4
     mesh_acceleration: jax.Array  # (20, 2) M^-1 G^T, row 1 := row 4
     input_speed: jax.Array  # rad/s, nominal pinion speed Omega_p
+    length_scale: jax.Array  # (20,) L_k of MODEL.md Sec. 5: s (translations), s / r_k (angles)
     smooth: bool = eqx.field(static=True)
     gate_damping: bool = eqx.field(static=True)
 
@@ -246,6 +247,11 @@ def assemble(p: Params, gear: int, rpm) -> TwoSpeed:
     ])  # fmt: skip
     load_torque = p.motor_torque / rho_v if p.load_torque_model == "balanced" else p.load_torque
     G = jnp.stack([G_n, G_0])
+    r_p, r_g, r_p0, r_g0 = (f64(c[k]) for k in ("pinion_radius_n", "gear_radius_n", "pinion_radius_0", "gear_radius_0"))
+    one = f64(1.0)
+    radius = jnp.stack([r_p, r_p, r_g0, r_g0, r_p, one, one, one, r_g, one, one, one,
+                        r_p0, one, one, one, r_g0, one, one, one])  # fmt: skip
+    length_scale = f64(p.backlash) / radius
     K_L, C_L = linear_matrices(coupling_stiffness, coupling_damping, f64(p.bearing_stiffness), f64(p.bearing_damping))
     slave = lambda a: a[_SLAVE_SOURCE]  # noqa: E731
 
@@ -278,6 +284,7 @@ def assemble(p: Params, gear: int, rpm) -> TwoSpeed:
         external_acceleration=slave(inv_mass * _external_force(f64(p.motor_torque), f64(load_torque))),
         mesh_acceleration=slave(inv_mass[:, None] * G.T),
         input_speed=2.0 * jnp.pi * f64(rpm) / 60.0,
+        length_scale=length_scale,
         smooth=p.deadzone == "smooth",
         gate_damping=bool(p.gate_damping),
     )
@@ -427,3 +434,22 @@ def power(t, y, m: TwoSpeed):
         jnp.asarray(TRANSLATION_MASK) * qdot**2
     )
     return jnp.sum(parametric - viscous * (ms.xdot + ms.ste_rate)) - chain_loss
+
+
+def project_tangent(v, m: TwoSpeed):
+    """Remove the rigid-body direction from a tangent (mass-orthogonally, in q and qdot) and slave theta_s.
+
+    MODEL.md Sec. 6: without this the neutral rigid mode adds a spurious exponent 0, and the
+    slaved coordinate keeps a constant offset that pulls the estimate toward 0.
+    """
+    r, M = m.rho, m.mass
+    dq, dv = v[:N_DOF], v[N_DOF:]
+    dq = dq - r * (r @ (M * dq)) / (r @ (M * r))
+    dv = dv - r * (r @ (M * dv)) / (r @ (M * r))
+    return jnp.concatenate([dq.at[SLEEVE].set(dq[PINION]), dv.at[SLEEVE].set(dv[PINION])])
+
+
+def scaled_tangent(v, m: TwoSpeed):
+    """The dimensionless tangent of MODEL.md Sec. 5 (q_k / L_k, qdot_k / (L_k omega_c)), theta_s left out."""
+    keep = jnp.asarray(np.arange(N_DOF) != SLEEVE, dtype=v.dtype)
+    return jnp.concatenate([keep * v[:N_DOF] / m.length_scale, keep * v[N_DOF:] / (m.length_scale * m.omega_c)])
