@@ -87,36 +87,62 @@ def _point(spec: ModelSpec, gear, param, n_record, samples, params, x, y_start, 
     return out, rec.final_state, rec.final_time * rate, rec.finite
 
 
+def _over_devices(fn, params, xs):
+    """fn(params, xs_block) over the leading axis of xs, split across the host's devices with shard_map.
+
+    The leading axis (chains or batches) is padded to a multiple of the device count by
+    repeating its last entry; the padding is dropped from the result.
+    """
+    devices = jax.devices()
+    n_dev = len(devices)
+    n = jax.tree_util.tree_leaves(xs)[0].shape[0]
+    if n_dev == 1 or n == 1:
+        return fn(params, xs)
+    n_dev = min(n_dev, n)
+    pad = (-n) % n_dev
+    if pad:
+        xs = jax.tree_util.tree_map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]), xs)
+    mesh = jax.sharding.Mesh(np.array(devices[:n_dev]), ("d",))
+    P = jax.sharding.PartitionSpec
+    out = jax.shard_map(fn, mesh=mesh, in_specs=(P(), P("d")), out_specs=P("d"), check_vma=False)(params, xs)
+    return jax.tree_util.tree_map(lambda a: a[:n], out)
+
+
 @eqx.filter_jit
 def _independent(spec_name, gear, param, n_record, samples, lyapunov, params, xs, steps, transient, keys=None):
-    """xs leaves (batches, B); steps, transient (batches,): lax.map over batches, vmap within one."""
+    """xs leaves (batches, B); steps, transient (batches,): batches split over devices, lax.map over a
+    device's batches, vmap within one batch (whose members share their loop bounds)."""
     spec = get_model(spec_name)
 
-    def batch(item):
+    def batch(prm, item):
         x, n, tr, key = item
 
         def one(x1, k1):
-            zero = jnp.zeros_like(spec.initial_state(spec.assemble(params, gear, x1["rpm"])))
-            return _point(spec, gear, param, n_record, samples, params, x1, zero, 0.0, True, n, tr, k1, lyapunov)[0]
+            zero = jnp.zeros_like(spec.initial_state(spec.assemble(prm, gear, x1["rpm"])))
+            return _point(spec, gear, param, n_record, samples, prm, x1, zero, 0.0, True, n, tr, k1, lyapunov)[0]
 
         return jax.vmap(one)(x, key)
 
-    return jax.lax.map(batch, (xs, steps, transient, keys))
+    def block(prm, items):
+        return jax.lax.map(lambda item: batch(prm, item), items)
+
+    return _over_devices(block, params, (xs, steps, transient, keys))
 
 
 @eqx.filter_jit
 def _continuation(spec_name, gear, param, n_record, samples, lyapunov, params, xs, steps, transient):
     """Chains of continuation: xs leaves (chains, L, lanes); steps, transient (chains, L).
 
-    lax.map over chains (each its own loop bounds), lax.scan along a chain, vmap over the
-    lanes of one position (the other axis: same speed, hence the same steps and transient).
+    Chains are split over devices and run one after another on each (each chain has its own
+    loop bounds); a chain is a lax.scan along the sweep axis, with the lanes of one position
+    (the other axis: same speed, hence the same steps and transient) vmapped.
     """
     spec = get_model(spec_name)
 
-    def chain(item):
+    def chain(prm, item):
         xc, nc, tc = item
         first = jax.tree_util.tree_map(lambda a: a[0], xc)
-        y_like = jax.vmap(lambda x1: spec.initial_state(spec.assemble(params, gear, x1["rpm"])))(first)
+        y_like = jax.vmap(lambda x1: spec.initial_state(spec.assemble(prm, gear, x1["rpm"])))(first)
 
         def step(carry, pos):
             y_prev, phase_prev, ok_prev, is_first = carry
@@ -124,7 +150,7 @@ def _continuation(spec_name, gear, param, n_record, samples, lyapunov, params, x
             fresh = is_first | ~ok_prev
 
             def one(x1, y1, ph1, fr1):
-                return _point(spec, gear, param, n_record, samples, params, x1, y1, ph1, fr1, n, tr,
+                return _point(spec, gear, param, n_record, samples, prm, x1, y1, ph1, fr1, n, tr,
                               lyapunov=lyapunov)
 
             out, y_end, phase_end, ok = jax.vmap(one)(x, y_prev, phase_prev, fresh)
@@ -134,7 +160,10 @@ def _continuation(spec_name, gear, param, n_record, samples, lyapunov, params, x
         init = (jnp.zeros_like(y_like), jnp.zeros(lanes), jnp.ones(lanes, bool), jnp.array(True))
         return jax.lax.scan(step, init, (xc, nc, tc))[1]
 
-    return jax.lax.map(chain, (xs, steps, transient))
+    def block(prm, items):
+        return jax.lax.map(lambda item: chain(prm, item), items)
+
+    return _over_devices(block, params, (xs, steps, transient))
 
 
 @dataclasses.dataclass
