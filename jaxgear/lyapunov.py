@@ -49,13 +49,13 @@ def tangent_blocks(f, args, y, V, t0, h, steps_per_block, n_blocks: int, *, proj
                    norm: Callable | None = None, solver_name: str = "rk4"):
     """Propagate state y and tangents V (n, k) for n_blocks blocks of `steps_per_block` (may be traced) steps.
 
-    After each block the tangents are projected (`project(V) -> V`, e.g. to remove a symmetry
-    direction), measured in the inner product of `norm` (`norm(v) -> scaled v`, Euclidean by
-    default) and re-orthonormalised by QR. Returns (log stretch factors (n_blocks, k), y, V, t).
+    After each block the tangents are projected (`project(v) -> v`, applied to each column, e.g.
+    to remove a symmetry direction), measured in the inner product of `norm` (`norm(v) -> scaled
+    v`, a linear map; Euclidean by default) and re-orthonormalised by QR. Returns (log stretch factors (n_blocks, k), y, V, t).
     """
     step = _step_map(f, args, solver_name)
     scale = (lambda v: v) if norm is None else norm
-    proj = (lambda V: V) if project is None else project
+    proj = (lambda V: V) if project is None else jax.vmap(project, in_axes=1, out_axes=1)
 
     def one_step(i, c):
         y, V, tb = c
@@ -98,7 +98,10 @@ def spectrum(f, y0, args, *, k: int, dt: float, t_transient: float, t_total: flo
     if V0 is None:
         key = jax.random.key(0) if key is None else key
         V0 = jnp.linalg.qr(jax.random.normal(key, (y0.shape[0], k)))[0]
-    V0 = V0 if project is None else project(V0)
+    V0 = V0 if project is None else jax.vmap(project, in_axes=1, out_axes=1)(V0)
+    # start orthonormal in the measuring metric, so the first block counts growth only
+    W0 = V0 if norm is None else jax.vmap(norm, in_axes=1, out_axes=1)(V0)
+    V0 = jnp.linalg.solve(jnp.linalg.qr(W0)[1].T, V0.T).T
     logs, y, V, _ = tangent_blocks(f, args, y, V0, t0 + n_transient * dt, dt, renorm_every, n_blocks,
                                    project=project, norm=norm)
     tau = renorm_every * dt
@@ -112,3 +115,42 @@ def max_exponent(f, y0, args, *, dt: float, t_transient: float, t_total: float, 
     V0 = None if v0 is None else jnp.asarray(v0, dtype=jnp.float64)[:, None] / jnp.linalg.norm(v0)
     return spectrum(f, y0, args, k=1, dt=dt, t_transient=t_transient, t_total=t_total, renorm_every=renorm_every,
                     t0=t0, V0=V0, project=project, norm=norm, key=key)
+
+
+def two_trajectory(f, y0, args, *, dt: float, t_transient: float, t_total: float, renorm_every: int,
+                   d0: float = 1e-8, t0: float = 0.0, direction=None, project=None, norm=None) -> Exponents:
+    """The maximal exponent by the two-nearby-trajectories method, an independent check of `max_exponent`.
+
+    A companion trajectory starts `d0` away (in the metric of `norm`) along `direction`; every
+    `renorm_every` steps the separation is measured, its log growth accumulated, and the companion
+    pulled back to distance d0 along the current separation (Benettin's renormalisation, with a
+    finite difference instead of the linearised step).
+    """
+    y0 = jnp.asarray(y0, dtype=jnp.float64)
+    scale = (lambda v: v) if norm is None else norm
+    proj = (lambda v: v) if project is None else project
+    n_transient = int(round(t_transient / dt))
+    n_blocks = int(round(t_total / (dt * renorm_every)))
+    y = integrate.advance(f, args, y0, t0, dt, n_transient)
+    u = jnp.ones_like(y0) if direction is None else jnp.asarray(direction, dtype=jnp.float64)
+    u = proj(u)
+    u = u / jnp.linalg.norm(scale(u))
+    step = _step_map(f, args)
+
+    def block(c, _):
+        y1, y2, tb = c
+
+        def one(i, cc):
+            a, b = cc
+            t = tb + i * dt
+            return step(t, a, dt), step(t, b, dt)
+
+        y1, y2 = jax.lax.fori_loop(0, renorm_every, one, (y1, y2))
+        sep = proj(y2 - y1)
+        d = jnp.linalg.norm(scale(sep))
+        return (y1, y1 + sep * (d0 / d), tb + renorm_every * dt), jnp.log(d / d0)
+
+    (y, _, _), logs = jax.lax.scan(block, (y, y + d0 * u, t0 + n_transient * dt), None, length=n_blocks)
+    tau = renorm_every * dt
+    running = (jnp.cumsum(logs) / (tau * jnp.arange(1, n_blocks + 1)))[:, None]
+    return Exponents(running[-1], running, y, None)

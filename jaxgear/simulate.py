@@ -258,18 +258,14 @@ def simulate(
         y0 = jnp.asarray(y0, dtype=jnp.float64)
         if y0.shape != (2 * twospeed.N_DOF,) or not bool(jnp.all(jnp.isfinite(y0))):
             raise ParameterError(f"y0 must be a finite state of shape (40,), got shape {tuple(y0.shape)}")
+    common = dict(gear=gear, steps_per_period=n_steps, samples_per_period=samples_per_period, rpm=jnp.asarray(rpm),
+                  mesh_frequency=model.mesh_frequency, omega_c=model.omega_c, backlash=model.backlash)
     if not adaptive:
         solvers.get_solver(solver, adaptive=False)  # a clear error for an unknown name
         t, rec = _fixed(model, y0, jnp.asarray(float(t0)), jnp.asarray(n_steps), jnp.asarray(n_transient),
                         n_record=n_record, samples=samples_per_period, solver=solver)
         return Simulation(
-            gear=gear,
-            steps_per_period=n_steps,
-            samples_per_period=samples_per_period,
-            rpm=jnp.asarray(rpm),
-            mesh_frequency=model.mesh_frequency,
-            omega_c=model.omega_c,
-            backlash=model.backlash,
+            **common,
             t=t,
             y=rec.series_state,
             x_m=rec.series,
@@ -290,13 +286,7 @@ def simulate(
         solver=solver, adaptive=True, rtol=float(rtol), atol=float(atol), max_steps=int(max_steps),
     )  # fmt: skip
     return Simulation(
-        gear=gear,
-        steps_per_period=n_steps,
-        samples_per_period=samples_per_period,
-        rpm=jnp.asarray(rpm),
-        mesh_frequency=model.mesh_frequency,
-        omega_c=model.omega_c,
-        backlash=model.backlash,
+        **common,
         t=t[:-1],
         y=ys[:-1],
         x_m=x[:-1],

@@ -468,3 +468,45 @@ def _dataset(spec, params, gear, rpm, param, values, res: dict, names, sweep, di
     for key, value in params.to_dict().items():
         attrs[f"param_{key}"] = str(value) if isinstance(value, (list, bool)) else value
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def exponent_derivative(params=None, *, model: str = "twospeed", gear: int = 2, rpm: float | None = None,
+                        param: str, transient: int | None = None, periods: int | None = None,
+                        steps: int | None = None):
+    """The maximal Lyapunov exponent of one point and its derivative d mle / d param.
+
+    Forward-mode differentiation (`jax.jvp`) through the whole computation: the transient, the
+    state steps and the linearised tangent steps with their renormalisations. Meaningful where
+    the exponent depends smoothly on the parameter (regular windows); in chaotic windows the
+    finite-time exponent is a rough function of the parameter and its derivative says little.
+    Returns (mle, d mle / d param) in the units of `mle` per unit of the parameter.
+    """
+    spec = get_model(model)
+    params = spec.params_cls() if params is None else params
+    _check_sweepable(spec, param)
+    if spec.has_speed:
+        gear = twospeed.check_gear(gear)
+        twospeed.check_speed(rpm)
+        rpm_arr = np.array([float(rpm)])
+    else:
+        rpm_arr = np.array([1.0])
+    value = float(getattr(params, param))
+    grid = _make_grid(spec, params, gear, rpm_arr, np.array([value]), param, transient, steps, 1)
+    n_record = spec.record_periods(params, gear) if periods is None else int(periods)
+    x = jax.tree_util.tree_map(lambda a: a[0], grid.leaves(np.array([0]), np.array([0])))
+    params_arr = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=jnp.float64), params)
+    return _exponent_jvp(spec.name, gear, param, n_record, params_arr, x)
+
+
+@eqx.filter_jit
+def _exponent_jvp(spec_name, gear, param, n_record, params, x):
+    spec = get_model(spec_name)
+
+    def mle(value):
+        xv = dict(x, value=value)
+        zero = jnp.zeros_like(spec.initial_state(spec.assemble(params, gear, xv["rpm"])))
+        out = _point(spec, gear, param, n_record, 1, params, xv, zero, 0.0, True, x["steps"], x["transient_fresh"],
+                     lyapunov=True)[0]
+        return jnp.sum(out.log_stretch) / (n_record * out.period)
+
+    return jax.jvp(mle, (x["value"],), (jnp.ones_like(x["value"]),))

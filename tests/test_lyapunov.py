@@ -72,3 +72,80 @@ def test_max_exponent_is_independent_of_the_initial_tangent_and_vmaps():
     batch = jax.jit(jax.vmap(lambda y0: lyapunov.max_exponent(lorenz, y0, None, **kw).exponents))(starts)
     np.testing.assert_allclose(batch[:, 0], 0.9056, atol=0.06)
     assert a.running.shape == (8000, 1)
+
+
+# --- the gearbox and the gear pair ------------------------------------------------------------
+
+from jaxgear.models import GEAR_PAIR, TWOSPEED  # noqa: E402
+from jaxgear.models import gear_pair, twospeed  # noqa: E402
+from jaxgear.sweep import bifurcation, exponent_derivative  # noqa: E402
+import jaxgear as jg  # noqa: E402
+
+
+def gearbox_point(rpm, transient=300, periods=200):
+    p = jg.Params()
+    m = twospeed.assemble(p, 2, rpm)
+    N = int(TWOSPEED.steps_per_period(p, 2, np.array([rpm]))[0])
+    T = float(m.mesh_period)
+    kw = dict(dt=T / N, t_transient=transient * T, t_total=periods * T, renorm_every=N,
+              project=lambda v: twospeed.project_tangent(v, m), norm=lambda v: twospeed.scaled_tangent(v, m))
+    return m, twospeed.static_equilibrium(m), kw
+
+
+@pytest.mark.parametrize("rpm, chaotic", [(8000.0, True), (3000.0, False)])
+def test_two_trajectory_method_agrees_with_tangent_propagation(rpm, chaotic):
+    m, y0, kw = gearbox_point(rpm)
+    v0 = TWOSPEED.tangent_start(m)
+    jvp = float(lyapunov.max_exponent(twospeed.vector_field, y0, m, v0=v0, **kw).exponents[0])
+    two = float(lyapunov.two_trajectory(twospeed.vector_field, y0, m, direction=v0, **kw).exponents[0])
+    if chaotic:
+        assert jvp > 1000 and abs(two - jvp) < 0.05 * jvp
+    else:
+        assert jvp < 0 and abs(two - jvp) < 2.0  # 1/s, regular: both the slowest decay rate
+
+
+def test_spectrum_sum_is_the_constant_divergence_of_the_gearbox():
+    """With ungated linear damping the divergence is -sum_k C_kk / M_k (C with the mesh dampers)."""
+    m, y0, kw = gearbox_point(5000.0, transient=20, periods=20)
+    # all 40 directions, Euclidean metric: volume growth does not depend on the metric. A quarter
+    # of the default step: RK4's own damping of the 126 kHz shaft mode (|R(i h w)| < 1) adds
+    # ~ -1e3 1/s at the default step, ~ -1 1/s here.
+    kw = {k: v for k, v in kw.items() if k not in ("project", "norm")}
+    kw.update(dt=kw["dt"] / 4, renorm_every=kw["renorm_every"] * 4)
+    res = lyapunov.spectrum(twospeed.vector_field, y0, m, k=40, **kw)
+    K, C = twospeed.linear_matrices(m.coupling_stiffness, m.coupling_damping, m.bearing_stiffness, m.bearing_damping)
+    C = np.asarray(C) + np.einsum("j,ja,jb->ab", np.asarray(m.mesh_damping), np.asarray(m.G), np.asarray(m.G))
+    keep = [i for i in range(20) if i != twospeed.SLEEVE]
+    divergence = -np.sum(np.diag(C)[keep] / np.asarray(m.mass)[keep])
+    np.testing.assert_allclose(float(jnp.sum(res.exponents)), divergence, rtol=1e-4)
+
+
+def test_exponent_is_unchanged_as_the_smooth_dead_zone_closes():
+    # 2nd gear at 17000 rpm: periodic with contact loss in every shaft period, so the tangent
+    # crosses the kinks |x| = s hundreds of times over the record
+    exact = bifurcation(gear=2, rpm=[17000.0], lyapunov=True, periods=612)
+    assert float(exact["Xm2"].min()) < 1.0  # the teeth separate
+    lam = float(exact["mle"][0])
+    assert lam < 0
+    gaps = {}
+    for w in (1e-1, 1e-2, 1e-3, 1e-4):
+        ds = bifurcation(jg.Params(deadzone="smooth", deadzone_width=w), gear=2, rpm=[17000.0], lyapunov=True,
+                         periods=612)
+        gaps[w] = abs(float(ds["mle"][0]) - lam) / abs(lam)
+    assert gaps[1e-1] > 1e-3  # a wide smooth zone is a different system
+    assert max(gaps[1e-2], gaps[1e-3], gaps[1e-4]) < 5e-4
+
+
+def test_derivative_of_the_exponent_through_tangent_propagation():
+    # linear branch of the pair: mle = -zeta exactly, so d mle / d zeta = -1
+    p = gear_pair.GearPairParams(damping_ratio=0.05, mean_force=0.1, force_amplitude=0.02, frequency=0.6)
+    mle, dmle = exponent_derivative(p, model="gear_pair", param="damping_ratio", periods=300)
+    np.testing.assert_allclose([float(mle), float(dmle)], [-0.05, -1.0], rtol=2e-3)
+    # the gearbox at a regular point, against central finite differences
+    q = jg.Params()
+    kw = dict(gear=2, rpm=3000.0, param="bearing_damping", transient=200, periods=100)
+    mle, dmle = exponent_derivative(q, **kw)
+    step = 0.01 * q.bearing_damping
+    hi = exponent_derivative(q.replace(bearing_damping=q.bearing_damping + step), **kw)[0]
+    lo = exponent_derivative(q.replace(bearing_damping=q.bearing_damping - step), **kw)[0]
+    np.testing.assert_allclose(float(dmle), float(hi - lo) / (2 * step), rtol=1e-3)
