@@ -203,6 +203,39 @@ def lyapunov_command(
                 members=1, out=out, plot=plot, strict=strict, lyapunov=True)
 
 
+@app.command("map")
+def chaos_map(
+    model: str = typer.Option("twospeed", "--model", help="twospeed (default) or gear_pair."),
+    gear: int = typer.Option(2, "--gear", help="Engaged gear: 1 or 2 (twospeed)."),
+    rpm: str = typer.Option(..., "--rpm", help="Speeds: A:B:N."),
+    param: str = typer.Option(..., "--param", help="The second axis: any numeric parameter."),
+    values: str = typer.Option(..., "--values", help="Its values: A:B:N[:log]."),
+    config: Optional[Path] = ConfigOpt,
+    set_: list[str] = SetOpt,
+    transient_periods: Optional[int] = typer.Option(None, "--transient-periods", help="Periods discarded per point."),
+    periods: Optional[int] = typer.Option(None, "--periods", help="Periods the exponent is averaged over."),
+    steps: Optional[int] = typer.Option(None, "--steps", help="Steps per period."),
+    out: Path = typer.Option(..., "--out", help="netCDF file to write."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Colour map of the exponent, chaotic region outlined."),
+    strict: bool = typer.Option(False, "--strict", help="Exit non-zero if any point failed."),
+):
+    """Map of the maximal Lyapunov exponent over (parameter x speed): mle over (NAME, rpm)."""
+    bifurcation(model=model, gear=gear, rpm=rpm, sweep="independent", param=param, values=values, config=config,
+                set_=set_, transient_periods=transient_periods, periods=periods, steps=steps, chunks=None, overlap=8,
+                members=1, out=out, plot=None, strict=False, lyapunov=True)
+    import xarray as xr
+
+    with xr.open_dataset(out, engine="scipy") as ds:
+        ds.load()
+    if plot is not None:
+        from jaxgear.plot import chaos_map_figure
+
+        chaos_map_figure(ds, plot)
+        typer.echo(f"wrote {plot}")
+    if strict and ds.attrs["n_failed"]:
+        raise typer.Exit(EXIT_FAILED)
+
+
 def _check_image(plot):
     if plot is not None and plot.suffix.lower() not in (".png", ".pdf", ".svg", ".jpg"):
         raise ParameterError(f"--plot {plot} has an unknown image type: use .png, .pdf, .svg or .jpg")

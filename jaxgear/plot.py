@@ -124,3 +124,79 @@ def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def chaos_map_figure(ds: xr.Dataset, path: str | Path) -> Path:
+    """Colour map of the maximal Lyapunov exponent over (parameter, speed), chaotic region outlined."""
+    param = ds.attrs["param"]
+    mle = ds["mle"]
+    if "direction" in mle.dims:
+        mle = mle.isel(direction=0)
+    chaotic = (ds["regime"] == "chaotic")
+    if "direction" in chaotic.dims:
+        chaotic = chaotic.isel(direction=0)
+    x = ds["rpm"].values if "rpm" in ds.dims else np.arange(1)
+    y = ds[param].values
+    Z = mle.transpose(param, "rpm").values
+    fig, ax = plt.subplots(figsize=(10, 5.5), constrained_layout=True)
+    lim = np.nanmax(np.abs(Z)) if np.isfinite(Z).any() else 1.0
+    mesh = ax.pcolormesh(x, y, Z, shading="nearest", cmap="RdBu_r", vmin=-lim, vmax=lim)
+    fig.colorbar(mesh, ax=ax, label=f"MLE ({ds['mle'].attrs['units']})")
+    C = chaotic.transpose(param, "rpm").values.astype(float)
+    if 0 < C.sum() < C.size and len(x) > 1 and len(y) > 1:
+        ax.contour(x, y, C, levels=[0.5], colors="k", linewidths=1.0)
+    if len(y) > 2 and np.all(y > 0) and y.max() / y.min() > 20:
+        ax.set_yscale("log")
+    gear = f"gear {ds.attrs['gear']}, " if "gear" in ds.attrs else ""
+    ax.set(xlabel="input speed (rpm)", ylabel=param,
+           title=f"jaxgear: maximal Lyapunov exponent, {gear}chaotic region outlined "
+                 f"({ds.attrs['n_points']} points, {ds.attrs['elapsed_s']:.0f} s)")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def chaos_sensitivity_figure(frac: xr.Dataset, path: str | Path, *, band=None) -> Path:
+    """Chaotic fraction of a speed band, and its first/last chaotic speeds, against the map's parameter."""
+    param = frac.attrs["param"]
+    v = frac[param].values
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, constrained_layout=True)
+    a1.plot(v, frac["chaotic_fraction"].values, "o-")
+    a1.set(ylabel="chaotic fraction", ylim=(-0.05, 1.05),
+           title="share of the speed band that is chaotic" + (f" ({band[0]:g}-{band[1]:g} rpm)" if band else ""))
+    a2.plot(v, frac["first_chaotic_rpm"].values, "v-", label="first chaotic speed")
+    a2.plot(v, frac["last_chaotic_rpm"].values, "^-", label="last chaotic speed")
+    a2.set(xlabel=param, ylabel="rpm")
+    a2.legend(fontsize=8)
+    if np.all(v > 0) and v.max() / v.min() > 20:
+        a2.set_xscale("log")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def mle_curves_figure(ds: xr.Dataset, path: str | Path) -> Path:
+    """Maximal Lyapunov exponent over speed, one curve per value of the map's parameter (Figs. 16-17 style)."""
+    param = ds.attrs.get("param")
+    fig, ax = plt.subplots(figsize=(10, 4.5), constrained_layout=True)
+    mle = ds["mle"]
+    if "direction" in mle.dims:
+        mle = mle.isel(direction=0)
+    if param is None:
+        ax.plot(ds["rpm"].values, mle.values, lw=1)
+    else:
+        for i, v in enumerate(ds[param].values):
+            ax.plot(ds["rpm"].values, mle.isel({param: i}).values, lw=1, label=f"{param} = {v:g}")
+        ax.legend(fontsize=8)
+    ax.axhline(0.0, color="0.5", lw=0.6)
+    ax.set(xlabel="input speed (rpm)", ylabel=f"MLE ({ds['mle'].attrs['units']})",
+           title=f"jaxgear: maximal Lyapunov exponent ({ds.attrs['n_points']} points, {ds.attrs['elapsed_s']:.0f} s)")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -146,3 +146,32 @@ def test_bifurcation_mistakes_give_one_line(args, message, capsys, tmp_path, mon
     assert main(args) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+def test_lyapunov_and_map_commands(tmp_path):
+    out, fig = tmp_path / "mle.nc", tmp_path / "mle.png"
+    assert main(["lyapunov", "--gear", "2", "--rpm", "3000:8000:2", "--transient-periods", "100", "--periods", "100",
+                 "--out", str(out), "--plot", str(fig)]) == 0
+    ds = xr.open_dataset(out, engine="scipy")
+    assert ds["mle"].dims == ("rpm",) and ds["mle"].attrs["units"] == "1/s"
+    assert ds["mle"].values[0] < 0 < ds["mle"].values[1]
+    np.testing.assert_allclose(ds["mle_per_period"].values, ds["mle"].values * 60 / (86 * ds["rpm"].values))
+    assert fig.exists()
+    out, fig = tmp_path / "map.nc", tmp_path / "map.png"
+    assert main(["map", "--rpm", "3000:8000:2", "--param", "bearing_stiffness", "--values", "1e7:1e8:2:log",
+                 "--transient-periods", "60", "--periods", "60", "--out", str(out), "--plot", str(fig)]) == 0
+    ds = xr.open_dataset(out, engine="scipy")
+    assert ds["mle"].dims == ("bearing_stiffness", "rpm")
+    assert fig.stat().st_size > 10_000
+
+
+def test_chaotic_fraction_of_a_band():
+    from jaxgear.chaos import chaotic_fraction
+
+    regime = np.array([["periodic-34", "chaotic", "chaotic", "periodic-34"], ["chaotic"] * 4])
+    ds = xr.Dataset({"regime": (("k", "rpm"), regime)}, coords={"rpm": [1000.0, 2000.0, 3000.0, 4000.0], "k": [1.0, 2.0]},
+                    attrs={"param": "k"})
+    frac = chaotic_fraction(ds, (1500.0, 4000.0))
+    np.testing.assert_allclose(frac["chaotic_fraction"].values, [2 / 3, 1.0])
+    np.testing.assert_array_equal(frac["first_chaotic_rpm"].values, [2000.0, 2000.0])
+    np.testing.assert_array_equal(frac["last_chaotic_rpm"].values, [3000.0, 4000.0])
