@@ -2,6 +2,8 @@
 
     .venv/bin/python benchmarks/bifurcation_bench.py [N]     # default N = 1024 speeds, both directions
 
+Also: the cost of propagating the maximal Lyapunov exponent relative to the state-only sweep.
+
 Baseline: the same continuation done the obvious way, a Python loop calling `jaxgear.simulate`
 point after point (each from its neighbour's final state), timed on a subset of the speeds and
 compared per integration step. Both use the same integrator, step and transients, so the ratio
@@ -17,10 +19,10 @@ import sys
 import time
 from pathlib import Path
 
+import jaxgear as jg  # first: it sets up one XLA device per core before JAX starts
 import jax
 import numpy as np
 
-import jaxgear as jg
 from jaxgear.models import TWOSPEED
 from jaxgear.sweep import bifurcation
 
@@ -63,6 +65,16 @@ def main(n=1024):
     loop_baseline(p, gear, subset)
     loop_s = time.perf_counter() - started
     loop_steps = total_steps(p, gear, subset)
+    # cost of the Lyapunov exponent relative to the state-only sweep (same points, compiled first)
+    few = np.linspace(1000, 20000, 32)
+    bifurcation(gear=gear, rpm=few[:2], lyapunov=True)
+    bifurcation(gear=gear, rpm=few[:2])
+    started = time.perf_counter()
+    bifurcation(gear=gear, rpm=few)
+    state_s = time.perf_counter() - started
+    started = time.perf_counter()
+    bifurcation(gear=gear, rpm=few, lyapunov=True)
+    lyap_s = time.perf_counter() - started
     rows = dict(
         sweep=dict(points=2 * n, seconds=sweep_s, steps=steps, us_per_step=1e6 * sweep_s / steps,
                    compile_and_small_sweep_s=compile_s, failed=int(ds.attrs["n_failed"])),
@@ -71,6 +83,7 @@ def main(n=1024):
         peak_rss_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
         ratio_loop_over_sweep_per_step=(loop_s / loop_steps) / (sweep_s / steps),
         extrapolated_loop_seconds_for_full_sweep=loop_s / loop_steps * steps,
+        lyapunov_over_state_only=dict(points=len(few), state_s=state_s, lyapunov_s=lyap_s, ratio=lyap_s / state_s),
     )
     meta = dict(machine=platform.machine(), processor=platform.processor(), cpus=os.cpu_count(),
                 python=sys.version.split()[0], jax=jax.__version__, devices=[str(d) for d in jax.devices()],
@@ -83,6 +96,8 @@ def main(n=1024):
     print(f"Python loop of simulate: {rows['python_loop_of_simulate']['us_per_step']:.2f} us/step -> "
           f"{rows['extrapolated_loop_seconds_for_full_sweep']:.0f} s for the same sweep "
           f"(sweep is {rows['ratio_loop_over_sweep_per_step']:.2f}x faster per step)")
+    print(f"Lyapunov exponent alongside: {lyap_s:.1f} s vs {state_s:.1f} s state only on {len(few)} speeds "
+          f"-> {lyap_s / state_s:.2f}x")
 
 
 if __name__ == "__main__":

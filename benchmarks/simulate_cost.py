@@ -12,10 +12,10 @@ import platform
 import time
 from pathlib import Path
 
+import jaxgear as jg  # first: it sets up one XLA device per core before JAX starts
 import jax
 import jax.numpy as jnp
 
-import jaxgear as jg
 from jaxgear.models import twospeed
 
 POINTS = [(2, 4246.0), (1, 10000.0)]

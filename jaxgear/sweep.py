@@ -316,7 +316,12 @@ def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed
     member = np.tile(np.arange(K), n_v * n_r)
     steps, transient = grid.steps[iv, ir], grid.transient_fresh[iv, ir]
     order = np.lexsort((-transient, -steps))  # by steps per period, then transient: similar batches
-    B = int(max(1, min(batch_size, order.size)))
+    # Batch width: XLA's CPU backend runs this RHS slower per point at small vmap widths than one
+    # point alone, and every batch is padded to the same width, so batches are as wide as the
+    # typical group of equal step counts allows (a power of two, at most `batch_size`), else 1.
+    sizes = np.unique(steps, return_counts=True)[1]
+    typical = int(np.median(sizes))
+    B = int(2 ** np.floor(np.log2(max(1, min(batch_size, typical)))))
     batches, b_steps, b_trans = [], [], []
     for n in np.unique(steps[order])[::-1]:
         group = order[steps[order] == n]
