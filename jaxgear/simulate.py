@@ -19,7 +19,6 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from jaxgear import integrate, solvers
 from jaxgear.models import twospeed

@@ -76,7 +76,7 @@ def test_max_exponent_is_independent_of_the_initial_tangent_and_vmaps():
 
 # --- the gearbox and the gear pair ------------------------------------------------------------
 
-from jaxgear.models import GEAR_PAIR, TWOSPEED  # noqa: E402
+from jaxgear.models import TWOSPEED  # noqa: E402
 from jaxgear.models import gear_pair, twospeed  # noqa: E402
 from jaxgear.sweep import bifurcation, exponent_derivative  # noqa: E402
 import jaxgear as jg  # noqa: E402
