@@ -87,25 +87,40 @@ def _point(spec: ModelSpec, gear, param, n_record, samples, params, x, y_start, 
     return out, rec.final_state, rec.final_time * rate, rec.finite
 
 
+def _devices_for(n: int) -> int:
+    """How many of the host's devices a leading axis of n units is split over."""
+    return max(1, min(len(jax.devices()), n))
+
+
 def _over_devices(fn, params, xs):
     """fn(params, xs_block) over the leading axis of xs, split across the host's devices with shard_map.
 
-    The leading axis (chains or batches) is padded to a multiple of the device count by
-    repeating its last entry; the padding is dropped from the result.
+    The caller makes the leading axis a multiple of `_devices_for(n)` and balances it (host-side):
+    the program then holds no collective, so a device that finishes early never waits on
+    the other (XLA's CPU collectives abort after 40 s of waiting).
     """
-    devices = jax.devices()
-    n_dev = len(devices)
     n = jax.tree_util.tree_leaves(xs)[0].shape[0]
-    if n_dev == 1 or n == 1:
+    n_dev = _devices_for(n)
+    if n_dev == 1:
         return fn(params, xs)
-    n_dev = min(n_dev, n)
-    pad = (-n) % n_dev
-    if pad:
-        xs = jax.tree_util.tree_map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]), xs)
-    mesh = jax.sharding.Mesh(np.array(devices[:n_dev]), ("d",))
+    if n % n_dev:
+        raise ValueError(f"{n} units do not split evenly over {n_dev} devices")
+    mesh = jax.sharding.Mesh(np.array(jax.devices()[:n_dev]), ("d",))
     P = jax.sharding.PartitionSpec
-    out = jax.shard_map(fn, mesh=mesh, in_specs=(P(), P("d")), out_specs=P("d"), check_vma=False)(params, xs)
-    return jax.tree_util.tree_map(lambda a: a[:n], out)
+    return jax.shard_map(fn, mesh=mesh, in_specs=(P(), P("d")), out_specs=P("d"), check_vma=False)(params, xs)
+
+
+def _balance(n_units: int, cost: np.ndarray | None = None) -> np.ndarray:
+    """Order (with padding, -1) of n_units for `_over_devices`: equal counts per device, costs dealt round-robin.
+
+    Returns indices into the units, length a multiple of the device count; device d gets a
+    contiguous block of it.
+    """
+    n_dev = _devices_for(n_units)
+    order = np.arange(n_units) if cost is None else np.argsort(-np.asarray(cost), kind="stable")
+    pad = (-n_units) % n_dev
+    order = np.concatenate([order, np.full(pad, -1)])
+    return np.concatenate([order[d::n_dev] for d in range(n_dev)])
 
 
 @eqx.filter_jit
@@ -331,7 +346,13 @@ def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed
             b_steps.append(n)
             b_trans.append(transient[idx].max())  # the longest transient of the batch, for all of it
     batches = np.stack(batches)
-    safe = np.where(batches < 0, batches.max(axis=1, keepdims=True), batches)
+    b_steps, b_trans = np.asarray(b_steps), np.asarray(b_trans)
+    deal = _balance(len(batches), b_steps * (b_trans + n_record) * (batches >= 0).sum(axis=1))
+    batches = np.where(deal[:, None] < 0, -1, batches[np.maximum(deal, 0)])
+    b_steps, b_trans = b_steps[np.maximum(deal, 0)], b_trans[np.maximum(deal, 0)]
+    fill = batches.max(axis=1, keepdims=True)
+    fill = np.where(fill < 0, order[0], fill)  # an all-padding batch computes a real point, discarded
+    safe = np.where(batches < 0, fill, batches)
     xs = grid.leaves(iv[safe], ir[safe])
     keys = None
     if K > 1:
@@ -367,6 +388,10 @@ def _run_chains(spec, params, gear, param, grid, n_record, samples, directions, 
             keeps.append(np.concatenate([np.zeros(lead.size, bool), np.ones(core.size, bool)]))
             dirs.append(d)
     L = max(r.size for r in rows)
+    deal = _balance(len(rows))  # chains of equal length: equal counts per device balance the work
+    rows = [rows[i] if i >= 0 else rows[0] for i in deal]
+    keeps = [keeps[i] if i >= 0 else np.zeros_like(keeps[0]) for i in deal]
+    dirs = [dirs[i] if i >= 0 else dirs[0] for i in deal]
     axis_idx = np.stack([np.concatenate([r, np.full(L - r.size, r[-1])]) for r in rows])  # (chains, L)
     keep = np.stack([np.concatenate([k, np.zeros(L - k.size, bool)]) for k in keeps])
     lane = np.arange(n_lanes)
