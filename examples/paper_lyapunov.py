@@ -5,9 +5,9 @@
     .venv/bin/python examples/paper_lyapunov.py map [N] [M]      # N speeds x M stiffnesses (default 256 x 64)
 
 2nd gear, 1000-20000 rpm, every point from the static equilibrium. Figs. 16/17 use the default
-transient and record (MODEL.md Sec. 5); the map uses 100 + 100 mesh periods per point to stay
-within tens of minutes on 2 cores (the exponents then carry a finite-time scatter of roughly
-+-20 1/s, far below the 10^3 1/s of the chaotic band). Each run also writes the chaotic fraction
+transient and record (MODEL.md Sec. 5); the map uses 60 + 68 (two shaft periods) mesh periods per point to stay
+within half an hour on 2 cores (the exponents then carry a finite-time scatter of roughly
++-50 1/s, far below the 10^3 1/s of the chaotic band). Each run also writes the chaotic fraction
 of the 3000-15000 rpm band against the parameter (the sensitivity of chaos to stiffness / STE).
 """
 
@@ -36,7 +36,7 @@ def run(name, n=None, m=None):
                          values=np.array([20e-6, 120e-6, 300e-6]), lyapunov=True)
     elif name == "map":
         ds = bifurcation(gear=2, rpm=np.linspace(1000, 20000, n or 256), param="bearing_stiffness",
-                         values=np.geomspace(1e6, 8e9, m or 64), lyapunov=True, transient=100, periods=100)
+                         values=np.geomspace(1e6, 8e9, m or 64), lyapunov=True, transient=60, periods=68)
     else:
         raise SystemExit(f"unknown figure {name!r}: fig16, fig17 or map")
     elapsed = time.perf_counter() - started
