@@ -334,9 +334,14 @@ def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed
     # Batch width: XLA's CPU backend runs this RHS slower per point at small vmap widths than one
     # point alone, and every batch is padded to the same width, so batches are as wide as the
     # typical group of equal step counts allows (a power of two, at most `batch_size`), else 1.
+    # With several devices, batches stay one point wide: vmapped batches inside the sharded
+    # program were seen to hang XLA's CPU runtime (idle, no error) from 32 lanes up, and the
+    # devices already give the parallelism.
     sizes = np.unique(steps, return_counts=True)[1]
     typical = int(np.median(sizes))
     B = int(2 ** np.floor(np.log2(max(1, min(batch_size, typical)))))
+    if _devices_for(order.size) > 1:
+        B = 1
     batches, b_steps, b_trans = [], [], []
     for n in np.unique(steps[order])[::-1]:
         group = order[steps[order] == n]
