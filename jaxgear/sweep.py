@@ -10,7 +10,7 @@ steps taken.
 Sweep modes:
 
 * `independent`: every point from the static equilibrium, all in parallel
-  (`lax.map` over batches of `batch_size` vmapped points, longest first).
+  (batches of points sharing their step counts, vmapped, in a `lax.map`, sharded over devices).
 * `forward` / `backward` / `both`: numerical continuation along the sweep axis
   (speed, or the parameter when one speed is given): each point starts from the
   final state of its neighbour, with the mesh phase kept continuous
