@@ -181,21 +181,31 @@ def bifurcation(
             raise typer.Exit(EXIT_FAILED)
 
 
+# Options shared by the exponent commands.
+ModelOpt = typer.Option("twospeed", "--model", help="twospeed (default) or gear_pair.")
+GearOpt = typer.Option(2, "--gear", help="Engaged gear: 1 or 2 (twospeed).")
+TransientOpt = typer.Option(None, "--transient-periods", help="Periods discarded per point.")
+ExponentPeriodsOpt = typer.Option(None, "--periods", help="Periods the exponent is averaged over.")
+StepsOpt = typer.Option(None, "--steps", help="Steps per period.")
+OutOpt = typer.Option(..., "--out", help="netCDF file to write.")
+StrictOpt = typer.Option(False, "--strict", help="Exit non-zero if any point failed.")
+
+
 @app.command("lyapunov")
 def lyapunov_command(
-    model: str = typer.Option("twospeed", "--model", help="twospeed (default) or gear_pair."),
-    gear: int = typer.Option(2, "--gear", help="Engaged gear: 1 or 2 (twospeed)."),
+    model: str = ModelOpt,
+    gear: int = GearOpt,
     rpm: Optional[str] = typer.Option(None, "--rpm", help="Speeds: A:B:N or R."),
     param: Optional[str] = typer.Option(None, "--param", help="A second axis: any numeric parameter."),
     values: Optional[str] = typer.Option(None, "--values", help="Its values: A:B:N[:log] or one value."),
     config: Optional[Path] = ConfigOpt,
     set_: list[str] = SetOpt,
-    transient_periods: Optional[int] = typer.Option(None, "--transient-periods", help="Periods discarded per point."),
-    periods: Optional[int] = typer.Option(None, "--periods", help="Periods the exponent is averaged over."),
-    steps: Optional[int] = typer.Option(None, "--steps", help="Steps per period."),
-    out: Path = typer.Option(..., "--out", help="netCDF file to write."),
+    transient_periods: Optional[int] = TransientOpt,
+    periods: Optional[int] = ExponentPeriodsOpt,
+    steps: Optional[int] = StepsOpt,
+    out: Path = OutOpt,
     plot: Optional[Path] = typer.Option(None, "--plot", help="Figure to write."),
-    strict: bool = typer.Option(False, "--strict", help="Exit non-zero if any point failed."),
+    strict: bool = StrictOpt,
 ):
     """Maximal Lyapunov exponent over speeds (every point from equilibrium): mle (1/s) and mle_per_period."""
     bifurcation(model=model, gear=gear, rpm=rpm, sweep="independent", param=param, values=values, config=config,
@@ -205,19 +215,19 @@ def lyapunov_command(
 
 @app.command("map")
 def chaos_map(
-    model: str = typer.Option("twospeed", "--model", help="twospeed (default) or gear_pair."),
-    gear: int = typer.Option(2, "--gear", help="Engaged gear: 1 or 2 (twospeed)."),
+    model: str = ModelOpt,
+    gear: int = GearOpt,
     rpm: str = typer.Option(..., "--rpm", help="Speeds: A:B:N."),
     param: str = typer.Option(..., "--param", help="The second axis: any numeric parameter."),
     values: str = typer.Option(..., "--values", help="Its values: A:B:N[:log]."),
     config: Optional[Path] = ConfigOpt,
     set_: list[str] = SetOpt,
-    transient_periods: Optional[int] = typer.Option(None, "--transient-periods", help="Periods discarded per point."),
-    periods: Optional[int] = typer.Option(None, "--periods", help="Periods the exponent is averaged over."),
-    steps: Optional[int] = typer.Option(None, "--steps", help="Steps per period."),
-    out: Path = typer.Option(..., "--out", help="netCDF file to write."),
+    transient_periods: Optional[int] = TransientOpt,
+    periods: Optional[int] = ExponentPeriodsOpt,
+    steps: Optional[int] = StepsOpt,
+    out: Path = OutOpt,
     plot: Optional[Path] = typer.Option(None, "--plot", help="Colour map of the exponent, chaotic region outlined."),
-    strict: bool = typer.Option(False, "--strict", help="Exit non-zero if any point failed."),
+    strict: bool = StrictOpt,
 ):
     """Map of the maximal Lyapunov exponent over (parameter x speed): mle over (NAME, rpm)."""
     bifurcation(model=model, gear=gear, rpm=rpm, sweep="independent", param=param, values=values, config=config,
