@@ -76,6 +76,7 @@ def simulate(
     atol: float = typer.Option(1e-12, "--atol"),
     out: Path = typer.Option(..., "--out", help="netCDF file to write."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Figure to write (PNG/PDF/SVG)."),
+    objective: list[str] = typer.Option([], "--objective", help="Also print this objective to 15 digits (repeatable; see jaxgear sensitivity)."),
 ):
     """Simulate one operating point from the static equilibrium; write netCDF and a figure."""
     from jaxgear import io
@@ -83,6 +84,10 @@ def simulate(
 
     p = load_params(config, set_)
     _check_image(plot)
+    from jaxgear.objectives import check_objective
+
+    for name in objective:
+        check_objective(name, gear)
     sim = run(p, gear=gear, rpm=rpm, transient=transient_periods, periods=periods, steps=steps,
               samples_per_period=samples, solver=solver, adaptive=adaptive, rtol=rtol, atol=atol)
     n_transient = default_transient(p, gear, rpm) if transient_periods is None else transient_periods
@@ -93,8 +98,14 @@ def simulate(
     typer.echo(f"gear {gear}, {rpm:g} rpm, f_h = {ds.attrs['mesh_frequency_hz']:.2f} Hz, "
                f"{sim.steps_per_period} steps/period, status {ds.attrs['status']}")
     for name in names:
-        typer.echo(f"  {name}: PPV {float(ds['ppv_' + name]):.5f}  RMS {float(ds['rms_' + name]):.5f}  "
+        typer.echo(f"  {name}: PPV {float(ds['ppv_' + name]):.10g}  RMS {float(ds['rms_' + name]):.10g}  "
                    f"min {float(ds[name].min()):.4f}  max {float(ds[name].max()):.4f}")
+    typer.echo("  RMS acceleration (m/s^2), x y z: " + "; ".join(
+        f"{b} " + " ".join(f"{float(ds[f'rms_acc_{a}_{b}']):.6g}" for a in "xyz") for b in ("p", "g", "p0", "g0")))
+    for name in objective:
+        from jaxgear.objectives import from_simulation
+
+        typer.echo(f"  {name} = {from_simulation(sim, name):.15g}")
     typer.echo(f"wrote {out}")
     if plot is not None:
         from jaxgear.plot import simulation_figure
@@ -244,6 +255,99 @@ def chaos_map(
         typer.echo(f"wrote {plot}")
     if strict and ds.attrs["n_failed"]:
         raise typer.Exit(EXIT_FAILED)
+
+
+def _speeds(rpm: str):
+    return parse_axis(rpm, "--rpm")
+
+
+@app.command("sensitivity")
+def sensitivity_command(
+    gear: int = GearOpt,
+    rpm: str = typer.Option(..., "--rpm", help="Speeds averaged over: R or A:B:N."),
+    objective: str = typer.Option("rms_Xm2", "--objective", help="ppv_/rms_/rms_ac_ of Xm<gear>, Xm0; rms_acc[_axis[_body]]."),
+    only: Optional[str] = typer.Option(None, "--params", help="Comma-separated parameters (default: every continuous one)."),
+    method: str = typer.Option("tangent", "--method", help="tangent (exact derivative) or ensemble (smoothed slope, for chaos)."),
+    mode: str = typer.Option("auto", "--mode", help="auto | reverse | forward (tangent method)."),
+    members: int = typer.Option(8, "--members", help="Ensemble: perturbed starts per design."),
+    step: float = typer.Option(0.05, "--step", help="Ensemble: relative step in log space."),
+    no_check: bool = typer.Option(False, "--no-check", help="Skip the Lyapunov check for chaos."),
+    config: Optional[Path] = ConfigOpt,
+    set_: list[str] = SetOpt,
+    transient_periods: Optional[int] = TransientOpt,
+    periods: Optional[int] = typer.Option(None, "--periods", help="Periods recorded per speed."),
+    steps: Optional[int] = StepsOpt,
+    out: Optional[Path] = typer.Option(None, "--out", help="JSON file to write."),
+    top: Optional[int] = typer.Option(None, "--top", help="Print only the N most sensitive parameters."),
+):
+    """Gradient of a vibration objective with respect to every parameter, as a sorted table and JSON."""
+    from jaxgear.sensitivity import sensitivity
+
+    p = load_params(config, set_)
+    names = [n.strip() for n in only.split(",") if n.strip()] if only else None
+    res = sensitivity(p, gear=gear, rpm=_speeds(rpm), objective=objective, parameters=names, method=method,
+                      mode=mode, check=not no_check, members=members, step=step, transient=transient_periods,
+                      periods=periods, steps=steps)
+    speeds = ", ".join(f"{r:g}" for r in res.rpm)
+    typer.echo(f"{objective} over {speeds} rpm (gear {gear}) = {res.value:.12g}  [{res.method}; regimes: "
+               f"{', '.join(sorted(set(res.regimes)))}]")
+    typer.echo(res.table(top))
+    if out is not None:
+        res.to_json(out)
+        typer.echo(f"wrote {out}")
+    for w in res.warnings:
+        typer.echo(f"warning: {w}", err=True)
+    if not res.trusted:
+        raise typer.Exit(EXIT_FAILED)
+
+
+@app.command("optimise")
+def optimise_command(
+    gear: int = GearOpt,
+    rpm: str = typer.Option(..., "--rpm", help="Speed band: A:B:N (or R)."),
+    param: list[str] = typer.Option(["bearing_stiffness"], "--param", help="Parameter to tune (repeatable)."),
+    bounds: list[str] = typer.Option(..., "--bounds", help="LO:HI per --param, in the same order (log space)."),
+    objective: str = typer.Option("rms_Xm2", "--objective", help="Objective to minimise (see jaxgear sensitivity)."),
+    starts: int = typer.Option(1, "--starts", help="Scout J at the current value and N-1 log-spaced designs first; search from the best."),
+    max_evaluations: int = typer.Option(30, "--max-evaluations", help="Evaluations in all (scouts included)."),
+    config: Optional[Path] = ConfigOpt,
+    set_: list[str] = SetOpt,
+    transient_periods: Optional[int] = TransientOpt,
+    periods: Optional[int] = typer.Option(None, "--periods", help="Periods recorded per speed."),
+    steps: Optional[int] = StepsOpt,
+    out: Path = typer.Option(..., "--out", help="JSON file to write (history, parameters, objective before/after)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Figure of the objective along the search."),
+):
+    """Tune parameters within bounds to minimise a vibration objective over a speed band (L-BFGS-B, log space)."""
+    from jaxgear.optimise import optimise, parse_bounds
+
+    _check_image(plot)
+    p = load_params(config, set_)
+    if len(bounds) != len(param):
+        raise ParameterError(f"give one --bounds LO:HI per --param ({len(param)} parameters, {len(bounds)} bounds)")
+    box = {n: parse_bounds(b, n) for n, b in zip(param, bounds)}
+
+    def show(h):
+        vals = "  ".join(f"{n} {v:.6g}" for n, v in h["values"].items())
+        grads = "  ".join(f"dJ/d{n} {g:.4g}" for n, g in (h["gradient"] or {}).items())
+        typer.echo(f"  [{h['evaluation']:3d}] {h['phase']:<6}  {vals}  J {h['objective']:.8g}  {grads}")
+
+    res = optimise(p, gear=gear, rpm=_speeds(rpm), objective=objective, parameters=tuple(param), bounds=box,
+                   starts=starts, max_evaluations=max_evaluations, progress=show, transient=transient_periods,
+                   periods=periods, steps=steps)
+    res.to_json(out)
+    before = "  ".join(f"{n} {v:.6g}" for n, v in res.initial["values"].items())
+    after = "  ".join(f"{n} {v:.6g}" for n, v in res.final["values"].items())
+    typer.echo(f"{objective}: {res.initial['objective']:.8g} ({before}) -> {res.final['objective']:.8g} ({after}); "
+               f"{100 * res.reduction:.1f} % lower, {res.evaluations} evaluations, {res.seconds:.0f} s; {res.message}")
+    typer.echo(f"wrote {out}")
+    if plot is not None:
+        from jaxgear.plot import optimisation_figure
+
+        optimisation_figure(res, plot)
+        typer.echo(f"wrote {plot}")
+    for w in res.warnings:
+        typer.echo(f"warning: {w}", err=True)
 
 
 def _check_image(plot):

@@ -160,3 +160,72 @@ def record(f, observe, args, y, t0, period, steps, n_periods: int, samples: int 
         finite=ok & jnp.all(jnp.isfinite(y_end)),
         log_stretch=logs if with_tangent else None,
     )
+
+
+class Moments(NamedTuple):
+    """Extrema and moments of the observable over every step of the record (what `moments` keeps)."""
+
+    maximum: jax.Array  # (k,)
+    minimum: jax.Array  # (k,)
+    mean: jax.Array  # (k,)
+    mean_square: jax.Array  # (k,)
+    finite: jax.Array  # bool
+
+
+def moments(f, observe, args, y, t0, period, steps, n_transient, n_record, *, max_steps: int, max_periods: int,
+            bound=jnp.inf, solver_name: str = "rk4", checkpoint: bool = True) -> Moments:
+    """Transient + record as one reverse-differentiable loop: the same arithmetic as `advance` then `record`.
+
+    `steps`, `n_transient`, `n_record` may be traced (one program serves every speed); the
+    loops run to the static bounds `max_steps` >= steps and `max_periods` >= n_transient +
+    n_record, and a `lax.cond` skips what is beyond a point's own counts. That is what makes
+    reverse mode possible: a `fori_loop` with a traced trip count is a `while_loop`, which JAX
+    cannot transpose. With `checkpoint`, each period is a `jax.checkpoint`: the backward pass
+    stores one carry per period and recomputes the steps of one period at a time, so memory is
+    O(max_periods + max_steps) states instead of O(max_periods * max_steps).
+
+    Time is formed exactly as `advance` (t0 + i h, i counted from t0) and `record`
+    (t_rec + p T + i h) form it, so the values equal `simulate`'s to round-off. Under `vmap`
+    the conds become selects: vmap over parameters (whose counts agree), not over speeds.
+    """
+    solver = solvers.get_solver(solver_name, adaptive=False)
+    term = diffrax.ODETerm(f)
+    h = period / steps
+    t_rec = t0 + n_transient * period
+    n_total = n_transient + n_record
+
+    def one_period(carry, p):
+        in_record = p >= n_transient
+        t_start = t_rec + (p - n_transient) * period
+        base = p * steps
+
+        def step(c, i):
+            def take(c):
+                y, stats, ok = c
+                t = jnp.where(in_record, t_start + i * h, t0 + (base + i) * h)
+                y1 = solver.step(term, t, t + h, y, args, None, made_jump=False)[0]
+
+                def accumulate(stats, ok):
+                    val, _ = observe(t + h, y1, args)
+                    mx, mn, s1, s2 = stats
+                    return (jnp.maximum(mx, val), jnp.minimum(mn, val), s1 + val, s2 + val * val), \
+                        ok & jnp.all(jnp.abs(val) < bound)
+
+                stats, ok = jax.lax.cond(in_record, accumulate, lambda s, o: (s, o), stats, ok)
+                return y1, stats, ok
+
+            return jax.lax.cond(i < steps, take, lambda c: c, c), None
+
+        def run(c):
+            return jax.lax.scan(step, c, jnp.arange(max_steps))[0]
+
+        return jax.lax.cond(p < n_total, run, lambda c: c, carry), None
+
+    body = jax.checkpoint(one_period) if checkpoint else one_period
+    value0, _ = observe(t0, y, args)
+    big = jnp.full_like(value0, jnp.inf)
+    zero = jnp.zeros_like(value0)
+    init = (y, (-big, big, zero, zero), jnp.array(True))
+    (y_end, (mx, mn, s1, s2), ok), _ = jax.lax.scan(body, init, jnp.arange(max_periods))
+    n = n_record * steps
+    return Moments(mx, mn, s1 / n, s2 / n, ok & jnp.all(jnp.isfinite(y_end)))

@@ -48,6 +48,11 @@ def simulation_dataset(sim: Simulation, params: Params, **settings) -> xr.Datase
                                       ("rms_ac", sim.rms_ac, "RMS of the fluctuation")):
             value = float(values[j]) if ok else np.nan
             data[f"{measure}_{name}"] = ((), value, {"units": "1", "long_name": f"{text} of {name} over the record"})
+    from jaxgear.objectives import AXES, BODY_NAMES, from_simulation
+
+    for name in [f"rms_acc_{a}_{b}" for b in BODY_NAMES for a in AXES] + [f"rms_acc_{a}" for a in AXES] + ["rms_acc"]:
+        value = from_simulation(sim, name) if ok else np.nan
+        data[name] = ((), value, {"units": "m/s^2", "long_name": f"{name}: RMS translational acceleration over the record"})
     data["q"] = (("time", "coordinate"), np.asarray(sim.y[:, :20]), {"units": "rad or m", "long_name": "coordinates"})
     data["qdot"] = (("time", "coordinate"), np.asarray(sim.y[:, 20:]), {"units": "rad/s or m/s", "long_name": "rates"})
     data["final_state"] = ("state", np.asarray(sim.final_y), {"long_name": "state at the end, for continuation"})

@@ -200,3 +200,32 @@ def mle_curves_figure(ds: xr.Dataset, path: str | Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def optimisation_figure(res, path: str | Path, *, grid=None) -> Path:
+    """The objective at every evaluation of an `Optimisation` against the (first) tuned parameter.
+
+    `grid` = (values, objectives) of a brute-force scan, drawn underneath for comparison.
+    """
+    name = res.parameters[0]
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    if grid is not None:
+        a1.plot(grid[0], grid[1], "-", color="0.6", lw=1, marker=".", label=f"grid ({len(grid[0])} evaluations)")
+    x = np.array([h["values"][name] for h in res.history])
+    J = np.array([h["objective"] for h in res.history])
+    a1.plot(x, J, "o", ms=5, mfc="none", label=f"L-BFGS-B ({res.evaluations} evaluations)")
+    a1.plot([res.final["values"][name]], [res.final["objective"]], "*", ms=14, color="C3", label="optimum")
+    a1.plot([res.initial["values"][name]], [res.initial["objective"]], "s", ms=7, color="k", label="initial")
+    lo, hi = res.bounds[name]
+    a1.set(xlabel=name, ylabel=res.objective, xlim=(lo, hi),
+           title=f"{res.objective} over {min(res.rpm):g}-{max(res.rpm):g} rpm ({len(res.rpm)} speeds)")
+    if hi / lo > 20:
+        a1.set_xscale("log")
+    a1.legend(fontsize=8)
+    a2.plot(np.arange(1, len(J) + 1), np.minimum.accumulate(J), "o-")
+    a2.set(xlabel="evaluation", ylabel=f"best {res.objective} so far", title="convergence")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

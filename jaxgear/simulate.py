@@ -90,6 +90,8 @@ class Simulation(eqx.Module):
     x_min: jax.Array
     x_mean: jax.Array
     x_mean_square: jax.Array
+    acc_mean: jax.Array  # (12,) mean and mean square of the body accelerations (x, y, z of p_n, g_n, p0, g0;
+    acc_mean_square: jax.Array  # m/s^2, (m/s^2)^2) over every step of the record (the Fig. 6 quantity)
 
     @property
     def X(self):
@@ -113,6 +115,11 @@ class Simulation(eqx.Module):
     def rms_ac(self):
         """RMS of X - mean(X) over every step of the record, (2,)."""
         return jnp.sqrt(jnp.maximum(self.x_mean_square - self.x_mean**2, 0.0)) / self.backlash
+
+    @property
+    def rms_acceleration(self):
+        """RMS translational accelerations (4, 3) m/s^2: rows p_n, g_n, p0, g0; columns x, y, z."""
+        return jnp.sqrt(self.acc_mean_square).reshape(4, 3)
 
     @property
     def poincare_X(self):
@@ -179,7 +186,8 @@ def _solve(model, y0, t0, *, n_transient, n_record, n_steps, samples, solver, ad
         sol.result == diffrax.RESULTS.successful, jnp.where(finite, 0, 1), jnp.where(finite, 2, 1)
     )
     taken = sol.stats["num_steps"] + sol.stats.get("num_rejected_steps", 0)
-    return t, ys, ms.x, ms.xdot, status, taken
+    acc = jax.vmap(twospeed.body_accelerations, in_axes=(0, 0, None))(t[:-1], ys[:-1], model)
+    return t, ys, ms.x, ms.xdot, status, taken, acc
 
 
 _solve_jit = eqx.filter_jit(_solve)
@@ -191,15 +199,26 @@ def observe_mesh(t, y, model):
     return ms.x, ms.xdot
 
 
+def observe_vibration(t, y, m: twospeed.TwoSpeed):
+    """Observable [x_mn, x_m0 (m), body accelerations (12, m/s^2)] and its rate (mesh rates; zeros for the rest)."""
+    ms = twospeed.mesh_state(t, y[: twospeed.N_DOF], y[twospeed.N_DOF :], m)
+    acc = twospeed._acceleration(y, ms, m)[twospeed.TRANSLATIONS]
+    return jnp.concatenate([ms.x, acc]), jnp.concatenate([ms.xdot, jnp.zeros_like(acc)])
+
+
+def vibration_bound(m: twospeed.TwoSpeed):
+    """Divergence bound per observable: |X| < 1e4 on the meshes (as `simulate`); accelerations unbounded."""
+    return jnp.concatenate([jnp.full(2, DIVERGENCE_BOUND) * m.backlash, jnp.full(12, jnp.inf)])
+
+
 @eqx.filter_jit
 def _fixed(model, y0, t0, n_steps, n_transient, *, n_record, samples, solver):
     T = model.mesh_period
     h = T / n_steps
     y = integrate.advance(twospeed.vector_field, model, y0, t0, h, n_transient * n_steps, solver)
     t_rec = t0 + n_transient * T
-    rec = integrate.record(twospeed.vector_field, observe_mesh, model, y, t_rec, T, n_steps, n_record, samples,
-                           keep_series=True, keep_states=True, bound=DIVERGENCE_BOUND * model.backlash,
-                           solver_name=solver)
+    rec = integrate.record(twospeed.vector_field, observe_vibration, model, y, t_rec, T, n_steps, n_record, samples,
+                           keep_series=True, keep_states=True, bound=vibration_bound(model), solver_name=solver)
     t = t_rec + (n_steps // samples) * h * jnp.arange(n_record * samples)
     return t, rec
 
@@ -267,19 +286,21 @@ def simulate(
             **common,
             t=t,
             y=rec.series_state,
-            x_m=rec.series,
-            xdot_m=rec.series_rate,
+            x_m=rec.series[:, :2],
+            xdot_m=rec.series_rate[:, :2],
             poincare_y=rec.poincare_state,
             final_t=rec.final_time,
             final_y=rec.final_state,
             status=jnp.where(rec.finite, 0, 1),
             steps_taken=jnp.asarray((n_transient + n_record) * n_steps),
-            x_max=rec.maximum,
-            x_min=rec.minimum,
-            x_mean=rec.mean,
-            x_mean_square=rec.mean_square,
+            x_max=rec.maximum[:2],
+            x_min=rec.minimum[:2],
+            x_mean=rec.mean[:2],
+            x_mean_square=rec.mean_square[:2],
+            acc_mean=rec.mean[2:],
+            acc_mean_square=rec.mean_square[2:],
         )
-    t, ys, x, xdot, status, taken = _solve_jit(
+    t, ys, x, xdot, status, taken, acc = _solve_jit(
         model, y0, float(t0),
         n_transient=n_transient, n_record=n_record, n_steps=n_steps, samples=samples_per_period,
         solver=solver, adaptive=True, rtol=float(rtol), atol=float(atol), max_steps=int(max_steps),
@@ -300,6 +321,8 @@ def simulate(
         x_min=jnp.min(x[:-1], axis=0),
         x_mean=jnp.mean(x[:-1], axis=0),
         x_mean_square=jnp.mean(x[:-1] ** 2, axis=0),
+        acc_mean=jnp.mean(acc, axis=0),
+        acc_mean_square=jnp.mean(acc**2, axis=0),
     )
 
 

@@ -350,8 +350,26 @@ def vector_field(t, y, m: TwoSpeed):
     # (tests check they agree): a few large ops instead of many small ones, which is what
     # XLA's CPU backend runs fastest, batched or not.
     ms = mesh_state(t, q, qdot, m)
-    acc = m.external_acceleration - m.linear_acceleration @ y - m.mesh_acceleration @ ms.force
+    acc = _acceleration(y, ms, m)
     return jnp.concatenate([qdot[:SLEEVE], qdot[PINION : PINION + 1], qdot[SLEEVE + 1 :], acc])
+
+
+def _acceleration(y, ms: MeshState, m: TwoSpeed):
+    return m.external_acceleration - m.linear_acceleration @ y - m.mesh_acceleration @ ms.force
+
+
+# The translational coordinates of the four gear bodies, (x, y, z) of p_n, g_n, p0, g0 in that order.
+TRANSLATIONS = np.array([b + 1 + a for b in BODIES.values() for a in range(3)])
+
+
+def body_accelerations(t, y, m: TwoSpeed):
+    """Translational accelerations (12,) in m/s^2: (x, y, z) of p_n, g_n, p0, g0 (the order of `BODIES`).
+
+    The Fig. 6 quantity of MODEL.md Sec. 6: x, y radial, z axial; input shaft = p_n,
+    intermediate = p0 (and g_n), output = g0.
+    """
+    q, qdot = y[:N_DOF], y[N_DOF:]
+    return _acceleration(y, mesh_state(t, q, qdot, m), m)[TRANSLATIONS]
 
 
 def stiffness_matrix(m: TwoSpeed, contact=(1.0, 1.0)):
