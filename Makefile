@@ -25,6 +25,7 @@ run: venv
 # Speed: the paper's Fig. 11 at 1024 speeds, both directions (benchmarks/results/latest.json).
 bench: venv
 	$(BIN)/python benchmarks/bifurcation_bench.py 1024
+	$(BIN)/python benchmarks/gradient_bench.py
 
 test: venv
 	$(BIN)/python -m pytest -q

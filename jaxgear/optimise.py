@@ -6,7 +6,7 @@ lo_i <= p_i <= hi_i, in log space: the search variable is w_i = ln(p_i / lo_i) i
 first trial step (of unit length) changes p by a factor e rather than jumping across the
 box. The solver is scipy's L-BFGS-B, the standard for smooth box-constrained problems
 (projected quasi-Newton steps with a line search); dJ/dw_i = p_i dJ/dp_i comes from
-jaxgear's exact gradient (forward mode for <= 4 parameters, reverse beyond), and J from the
+jaxgear's exact gradient (forward mode for <= 8 parameters, reverse beyond), and J from the
 same program as `simulate`.
 
 The landscape over a band of speeds is generally multimodal (each resonance that crosses

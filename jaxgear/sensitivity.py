@@ -6,9 +6,10 @@ equilibrium, transient and record, RK4 step by step. Two modes give the same num
 
 * reverse (`jax.grad`): one forward and one backward pass for all parameters; memory is kept
   bounded by a checkpoint per mesh period (`integrate.moments`): one carry per period is
-  stored and one period's steps are recomputed at a time. ~16x the cost of J for 55
-  parameters on this machine's CPU; the default for more than four parameters.
-* forward (`jax.jvp`): one tangent per parameter, no memory growth; cheaper for a few.
+  stored and one period's steps are recomputed at a time. ~12x the cost of J for all 55
+  parameters on this machine's CPU; the default for more than eight parameters.
+* forward (`jax.jvp`): one tangent per parameter, no memory growth; 1.4x J for one, ~1.1x J
+  per tangent beyond: cheaper up to about ten parameters.
 
 The result is reported as the gradient dJ/dp (units of J per unit of p) and the normalised
 log-sensitivity d ln J / d ln p = (p / J) dJ/dp: the % change of J per % change of p (0 for a
@@ -46,9 +47,9 @@ __all__ = ["Sensitivity", "sensitivity", "regularity", "METHODS", "MODES"]
 
 METHODS = ("tangent", "ensemble")
 MODES = ("auto", "reverse", "forward")
-# More parameters than this and reverse mode is cheaper (docs/gradients.md: forward costs
-# about 1.7x J per tangent here, reverse about 16x J for any number).
-FORWARD_LIMIT = 4
+# More parameters than this and reverse mode is cheaper (benchmarks/gradient_bench.py: forward
+# costs 1.4x J with one tangent and ~1.1x J per tangent beyond, reverse ~12x J for any number).
+FORWARD_LIMIT = 8
 
 
 @dataclasses.dataclass
@@ -148,7 +149,7 @@ def sensitivity(params: Params | None = None, *, gear: int = 2, rpm, objective: 
         parameters: names to differentiate (default: every continuous parameter).
         method: 'tangent' (exact derivative of the computed J) or 'ensemble' (smoothed slope,
             see the module docstring; costs 2 x members evaluations of J per parameter).
-        mode: 'auto' (forward for <= 4 parameters, else reverse), 'reverse' or 'forward'.
+        mode: 'auto' (forward for <= 8 parameters, else reverse), 'reverse' or 'forward'.
         check: measure the Lyapunov exponent at each speed first; with 'tangent', a chaotic
             speed withholds the gradient (trusted=False, a warning naming the speeds).
         members, step, seed: the ensemble's size, relative step (log space) and PRNG seed.

@@ -122,7 +122,7 @@ def test_reverse_memory_does_not_grow_with_the_record():
 
 
 def test_sensitivity_table_and_log_sensitivity():
-    res = sensitivity(rpm=RPM, parameters=list(FIVE), check=False, **SHORT)
+    res = sensitivity(rpm=RPM, parameters=list(FIVE), check=False, mode="reverse", **SHORT)
     assert res.trusted and res.method == "reverse"
     row = res.parameters["backlash"]
     assert row["log_sensitivity"] == pytest.approx(row["gradient"] * row["value"] / res.value, rel=1e-12)
