@@ -350,6 +350,76 @@ def optimise_command(
         typer.echo(f"warning: {w}", err=True)
 
 
+@app.command("shift")
+def shift_command(
+    gear_from: int = typer.Option(1, "--from", help="Gear engaged before the shift: 1 or 2."),
+    gear_to: int = typer.Option(2, "--to", help="Gear engaged after: 2 or 1."),
+    rpm: float = typer.Option(3000.0, "--rpm", help="Input (motor) speed at the start, rev/min."),
+    axial_load: Optional[float] = typer.Option(None, "--axial-load", help="Shift-fork axial load P (N), default 350."),
+    schedule: Optional[str] = typer.Option(None, "--schedule", help="ramp_down=S,release=S,engage=S,ramp_up=S,end=S (seconds; any subset)."),
+    config: Optional[Path] = ConfigOpt,
+    set_: list[str] = SetOpt,
+    out: Path = typer.Option(..., "--out", help="netCDF file to write."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Figure of the transient."),
+):
+    """A gear shift through the synchronizer: speeds, cone and output torques, mesh response."""
+    from jaxgear import io
+    from jaxgear.shift import shift, shift_dataset
+    from jaxgear.synchronizer import parse_schedule
+
+    _check_image(plot)
+    sets = list(set_) + ([f"axial_load={axial_load}"] if axial_load is not None else [])
+    p = load_params(config, sets)
+    plan = parse_schedule(schedule)
+    res = shift(p, gear_from=gear_from, gear_to=gear_to, rpm=rpm, schedule=plan if schedule else None)
+    ds = shift_dataset(res, p)
+    io.write_netcdf(ds, out)
+    typer.echo(res.summary())
+    typer.echo(f"wrote {out}")
+    if plot is not None:
+        from jaxgear.plot import shift_figure
+
+        shift_figure(ds, plot)
+        typer.echo(f"wrote {plot}")
+    if not res.synchronised:
+        typer.echo(f"error: the sleeve did not synchronise by end = {res.schedule.end:g} s (results kept in {out}); "
+                   "give a later end in --schedule or a larger --axial-load", err=True)
+        raise typer.Exit(EXIT_FAILED)
+
+
+@app.command("accelerations")
+def accelerations_command(
+    gear: list[int] = typer.Option([1, 2], "--gear", help="Gears (repeatable; default both)."),
+    rpm: str = typer.Option("500:3000:11", "--rpm", help="Speeds A:B:N (default the paper's 500:250:3000)."),
+    config: Optional[Path] = ConfigOpt,
+    set_: list[str] = SetOpt,
+    out: Path = typer.Option(..., "--out", help="netCDF file to write."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Figure in the style of the paper's Fig. 6."),
+):
+    """RMS vibration accelerations of the input, intermediate and output shafts (x, y, z) over speed: Fig. 6."""
+    from jaxgear import io
+    from jaxgear.accelerations import shaft_accelerations
+    from jaxgear.models import twospeed
+
+    _check_image(plot)
+    for g in gear:
+        twospeed.check_gear(g)
+    p = load_params(config, set_)
+    ds = shaft_accelerations(p, gears=gear, rpm=parse_axis(rpm, "--rpm"))
+    io.write_netcdf(ds, out)
+    for g in ds["gear"].values:
+        typer.echo(f"gear {g}: RMS acceleration (m/s^2), y direction: input / intermediate / output")
+        for r in ds["rpm"].values:
+            v = ds["rms_acceleration"].sel(gear=g, rpm=r, axis="y")
+            typer.echo(f"  {r:7.0f} rpm  " + "  ".join(f"{float(v.sel(shaft=s)):9.2f}" for s in ("input", "intermediate", "output")))
+    typer.echo(f"wrote {out}")
+    if plot is not None:
+        from jaxgear.plot import accelerations_figure
+
+        accelerations_figure(ds, plot)
+        typer.echo(f"wrote {plot}")
+
+
 def _check_image(plot):
     if plot is not None and plot.suffix.lower() not in (".png", ".pdf", ".svg", ".jpg"):
         raise ParameterError(f"--plot {plot} has an unknown image type: use .png, .pdf, .svg or .jpg")

@@ -169,6 +169,12 @@ def _values(gear, name, mode, max_steps, max_periods, params, theta, xs):
             th = {n: x["lane_" + n] for n in th}
             v, ok = _speed_objective(gear, name, prm, th, x, max_steps, max_periods, x.get("key"))
             return v, ok, {}
+        if mode == "moments":  # every measure at once: the mean squares of all observables (14,)
+            m_ = twospeed.assemble(with_values(prm, th), gear, x["rpm"])
+            mom = integrate.moments(twospeed.vector_field, observe_vibration, m_, twospeed.static_equilibrium(m_),
+                                    0.0, m_.mesh_period, x["steps"], x["transient"], x["record"],
+                                    max_steps=max_steps, max_periods=max_periods, bound=vibration_bound(m_))
+            return mom.mean_square, mom.finite, {}
         if mode == "value":
             v, ok = f(th)
             return v, ok, jax.tree_util.tree_map(jnp.zeros_like, th)
@@ -198,10 +204,11 @@ def band_values(params: Params, gear: int, band: Band, name: str, theta: dict | 
     """
     from jaxgear.sweep import _balance
 
-    if mode not in ("value", "reverse", "forward", "lanes"):
+    if mode not in ("value", "reverse", "forward", "lanes", "moments"):
         raise ValueError(f"mode = {mode!r}: choose 'value', 'reverse', 'forward' or 'lanes'")
     gear = twospeed.check_gear(gear)
-    check_objective(name, gear)
+    if mode != "moments":
+        check_objective(name, gear)
     theta = {} if theta is None else {k: jnp.asarray(v, dtype=jnp.float64) for k, v in theta.items()}
     if mode == "forward" and not theta:
         mode = "value"

@@ -220,6 +220,14 @@ class Params(ParameterSet):
     bearing_stiffness: Any = _num(3.5e7, "N/m", "bearing support stiffness k_ijv, x/y/z of all four gears")
     bearing_damping: Any = _num(500.0, "N s/m", "bearing support damping c_ijv, x/y/z of all four gears", "nonnegative")
 
+    # --- synchronizer (shift transients only; MODEL.md Sec. 1.3) -------------
+    cone_friction: Any = _num(0.3, "-", "synchronizer cone friction coefficient mu_D")
+    cone_radius: Any = _num(0.0475, "m", "synchronizer mean cone radius R_c")
+    cone_angle: Any = _num(7.0 * _DEG, "rad", "synchronizer cone half-angle alpha_c", "angle")
+    axial_load: Any = _num(350.0, "N", "shift-fork axial load P on the engaging cone")
+    slip_width: Any = _num(0.1, "rad/s", "slip speed w_eps of the tanh friction law T_S = T_max tanh(slip/w_eps)")
+    lock_speed: Any = _num(1.0, "rad/s", "slip speed below which the sleeve locks (dog teeth engage)")
+
     # --- loads -------------------------------------------------------------
     motor_torque: Any = _num(250.0, "N m", "motor torque T_m", "finite")
     load_torque: Any = _num(254.702, "N m", "road load torque at the wheel T_load (load_torque_model='given')", "finite")

@@ -229,3 +229,73 @@ def optimisation_figure(res, path: str | Path, *, grid=None) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def shift_figure(ds: xr.Dataset, path: str | Path) -> Path:
+    """A shift on one time axis: speeds, torques, mesh displacements and forces, the phases shaded."""
+    t = ds["time"].values
+    a = ds.attrs
+    fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True, constrained_layout=True)
+    lock = a["lock_time"] if a["synchronised"] else t[-1]
+    phases = [(a["schedule_ramp_down_s"], a["schedule_release_s"], "torque ramp-down", "0.85"),
+              (a["schedule_release_s"], a["schedule_engage_s"], "neutral", "0.93"),
+              (a["schedule_engage_s"], lock, "synchronising", "#f3e3c3"),
+              (lock, lock + a["schedule_ramp_up_s"], "ramp-up", "#d8e8f3")]
+    for ax in axes:
+        for t0, t1, label, colour in phases:
+            ax.axvspan(t0, t1, color=colour, lw=0, label=label if ax is axes[0] else None)
+    ax = axes[0]
+    for name, style in (("motor_speed", "-"), ("sleeve_speed", "--"), ("side_speed", "-"), ("pinion_speed", ":")):
+        ax.plot(t, ds[name].values, style, lw=1, label=ds[name].attrs["long_name"])
+    ax.set(ylabel="rad/s", title=f"shift {a['gear_from']} -> {a['gear_to']} from {a['rpm']:g} rpm: "
+           + (f"synchronised in {1e3 * a['sync_time']:.1f} ms (rigid {1e3 * a['rigid_sync_time']:.1f} ms)"
+              if a["synchronised"] else "not synchronised"))
+    ax.legend(fontsize=7, ncol=2)
+    ax = axes[1]
+    ax.plot(t, ds["motor_torque"].values, lw=1, label="motor torque")
+    ax.plot(t, 10 * ds["cone_torque"].values, lw=1, label="cone torque x 10")
+    ax.plot(t, ds["output_torque"].values, lw=0.8, label="output (half-shaft) torque")
+    ax.set(ylabel="N m", title=f"torque dip {a['torque_dip']:.0f} N m, below half for {1e3 * a['torque_hole']:.0f} ms")
+    ax.legend(fontsize=7)
+    ax = axes[2]
+    ax.plot(t, ds["X_stage"].values, lw=0.6, label="X, engaged stage")
+    ax.plot(t, ds["X_final"].values, lw=0.6, label="X_m0, final drive")
+    for v in (-1, 1):
+        ax.axhline(v, color="0.4", lw=0.5, ls="--")
+    ax.set(ylabel="x_m / s")
+    ax.legend(fontsize=7)
+    ax = axes[3]
+    ax.plot(t, ds["force_stage"].values / 1e3, lw=0.6, label="engaged stage")
+    ax.plot(t, ds["force_final"].values / 1e3, lw=0.6, label="final drive")
+    ax.set(ylabel="mesh force (kN)", xlabel="time (s)",
+           title=f"peak after the lock {a['peak_lock_force_stage'] / 1e3:.1f} / {a['peak_lock_force_final'] / 1e3:.1f} kN, "
+                 f"steady {a['steady_mesh_force_stage'] / 1e3:.1f} / {a['steady_mesh_force_final'] / 1e3:.1f} kN")
+    ax.legend(fontsize=7)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def accelerations_figure(ds: xr.Dataset, path: str | Path) -> Path:
+    """Fig. 6 style: RMS acceleration against speed, one panel per axis, a line per shaft and gear."""
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), sharex=True, constrained_layout=True)
+    rpm = ds["rpm"].values
+    for a, ax in zip(ds["axis"].values, axes):
+        for g in ds["gear"].values:
+            for shaft, style in (("input", "o-"), ("intermediate", "s-"), ("output", "^-")):
+                v = ds["rms_acceleration"].sel(gear=g, shaft=shaft, axis=a).values
+                ax.semilogy(rpm, v, style, ms=4, lw=1, color=f"C{int(g) - 1}", alpha=1.0 if shaft == "input" else 0.7,
+                            label=f"gear {g}, {shaft}")
+        ax.set(xlabel="input speed (rpm)", ylabel="RMS acceleration (m/s^2)", title=f"{a} direction")
+        for r in (750, 1500, 1750, 2500):
+            ax.axvline(r, color="0.8", lw=0.6, zorder=0)
+    axes[0].legend(fontsize=7, ncol=2)
+    fig.suptitle("jaxgear: shaft vibration accelerations (paper Fig. 6 quantity; grey lines: the paper's peak 1750 and dips 750/1500/2500 rpm)",
+                 fontsize=9)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
