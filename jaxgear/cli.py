@@ -107,11 +107,7 @@ def simulate(
 
         typer.echo(f"  {name} = {from_simulation(sim, name):.15g}")
     typer.echo(f"wrote {out}")
-    if plot is not None:
-        from jaxgear.plot import simulation_figure
-
-        simulation_figure(ds, plot)
-        typer.echo(f"wrote {plot}")
+    _plot("simulation_figure", ds, plot)
     if not sim.ok:
         typer.echo(f"error: the simulation {ds.attrs['status'].replace('_', ' ')} (results kept in {out} with "
                    f"status={ds.attrs['status']}); try more --steps or --adaptive", err=True)
@@ -180,11 +176,7 @@ def bifurcation(
     io.write_netcdf(ds, out)
     typer.echo(f"{ds.attrs['n_points']} points ({sweep}) in {ds.attrs['elapsed_s']:.1f} s; "
                f"{ds.attrs['n_failed']} failed; wrote {out}")
-    if plot is not None:
-        from jaxgear.plot import bifurcation_figure
-
-        bifurcation_figure(ds, plot)
-        typer.echo(f"wrote {plot}")
+    _plot("bifurcation_figure", ds, plot)
     if ds.attrs["n_failed"]:
         typer.echo(f"warning: {ds.attrs['n_failed']} of {ds.attrs['n_points']} points diverged (status=diverged, "
                    "values masked); try more --steps", err=True)
@@ -248,11 +240,7 @@ def chaos_map(
 
     with xr.open_dataset(out, engine="scipy") as ds:
         ds.load()
-    if plot is not None:
-        from jaxgear.plot import chaos_map_figure
-
-        chaos_map_figure(ds, plot)
-        typer.echo(f"wrote {plot}")
+    _plot("chaos_map_figure", ds, plot)
     if strict and ds.attrs["n_failed"]:
         raise typer.Exit(EXIT_FAILED)
 
@@ -341,11 +329,7 @@ def optimise_command(
     typer.echo(f"{objective}: {res.initial['objective']:.8g} ({before}) -> {res.final['objective']:.8g} ({after}); "
                f"{100 * res.reduction:.1f} % lower, {res.evaluations} evaluations, {res.seconds:.0f} s; {res.message}")
     typer.echo(f"wrote {out}")
-    if plot is not None:
-        from jaxgear.plot import optimisation_figure
-
-        optimisation_figure(res, plot)
-        typer.echo(f"wrote {plot}")
+    _plot("optimisation_figure", res, plot)
     for w in res.warnings:
         typer.echo(f"warning: {w}", err=True)
 
@@ -376,11 +360,7 @@ def shift_command(
     io.write_netcdf(ds, out)
     typer.echo(res.summary())
     typer.echo(f"wrote {out}")
-    if plot is not None:
-        from jaxgear.plot import shift_figure
-
-        shift_figure(ds, plot)
-        typer.echo(f"wrote {plot}")
+    _plot("shift_figure", ds, plot)
     if not res.synchronised:
         typer.echo(f"error: the sleeve did not synchronise by end = {res.schedule.end:g} s (results kept in {out}); "
                    "give a later end in --schedule or a larger --axial-load", err=True)
@@ -413,10 +393,15 @@ def accelerations_command(
             v = ds["rms_acceleration"].sel(gear=g, rpm=r, axis="y")
             typer.echo(f"  {r:7.0f} rpm  " + "  ".join(f"{float(v.sel(shaft=s)):9.2f}" for s in ("input", "intermediate", "output")))
     typer.echo(f"wrote {out}")
-    if plot is not None:
-        from jaxgear.plot import accelerations_figure
+    _plot("accelerations_figure", ds, plot)
 
-        accelerations_figure(ds, plot)
+
+def _plot(figure: str, data, plot) -> None:
+    """Draw `data` with `jaxgear.plot.<figure>` into `plot`, if a path was given."""
+    if plot is not None:
+        from jaxgear import plot as figures
+
+        getattr(figures, figure)(data, plot)
         typer.echo(f"wrote {plot}")
 
 

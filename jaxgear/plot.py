@@ -14,6 +14,14 @@ import xarray as xr  # noqa: E402
 from jaxgear.io import mesh_names  # noqa: E402
 
 
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def simulation_figure(ds: xr.Dataset, path: str | Path, *, shaft_periods: int = 2, max_order: float = 4.0) -> Path:
     """Two rows (active mesh, final-drive mesh) x three panels, saved to `path` (PNG, PDF, ...)."""
     gear = int(ds.attrs["gear"])
@@ -48,11 +56,7 @@ def simulation_figure(ds: xr.Dataset, path: str | Path, *, shaft_periods: int = 
         f"   PPV {names[0]} = {float(ds['ppv_' + names[0]]):.3f}, RMS = {float(ds['rms_' + names[0]]):.3f}"
         + ("" if status == "ok" else f"   [{status.upper()}]")
     )
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
@@ -151,11 +155,7 @@ def chaos_map_figure(ds: xr.Dataset, path: str | Path) -> Path:
     ax.set(xlabel="input speed (rpm)", ylabel=param,
            title=f"jaxgear: maximal Lyapunov exponent, {gear}chaotic region outlined "
                  f"({ds.attrs['n_points']} points, {ds.attrs['elapsed_s']:.0f} s)")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def chaos_sensitivity_figure(frac: xr.Dataset, path: str | Path, *, band=None) -> Path:
@@ -172,11 +172,7 @@ def chaos_sensitivity_figure(frac: xr.Dataset, path: str | Path, *, band=None) -
     a2.legend(fontsize=8)
     if np.all(v > 0) and v.max() / v.min() > 20:
         a2.set_xscale("log")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def mle_curves_figure(ds: xr.Dataset, path: str | Path) -> Path:
@@ -195,11 +191,7 @@ def mle_curves_figure(ds: xr.Dataset, path: str | Path) -> Path:
     ax.axhline(0.0, color="0.5", lw=0.6)
     ax.set(xlabel="input speed (rpm)", ylabel=f"MLE ({ds['mle'].attrs['units']})",
            title=f"jaxgear: maximal Lyapunov exponent ({ds.attrs['n_points']} points, {ds.attrs['elapsed_s']:.0f} s)")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def optimisation_figure(res, path: str | Path, *, grid=None) -> Path:
@@ -224,11 +216,7 @@ def optimisation_figure(res, path: str | Path, *, grid=None) -> Path:
     a1.legend(fontsize=8)
     a2.plot(np.arange(1, len(J) + 1), np.minimum.accumulate(J), "o-")
     a2.set(xlabel="evaluation", ylabel=f"best {res.objective} so far", title="convergence")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def shift_figure(ds: xr.Dataset, path: str | Path) -> Path:
@@ -271,11 +259,7 @@ def shift_figure(ds: xr.Dataset, path: str | Path) -> Path:
            title=f"peak after the lock {a['peak_lock_force_stage'] / 1e3:.1f} / {a['peak_lock_force_final'] / 1e3:.1f} kN, "
                  f"steady {a['steady_mesh_force_stage'] / 1e3:.1f} / {a['steady_mesh_force_final'] / 1e3:.1f} kN")
     ax.legend(fontsize=7)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def accelerations_figure(ds: xr.Dataset, path: str | Path) -> Path:
@@ -294,8 +278,4 @@ def accelerations_figure(ds: xr.Dataset, path: str | Path) -> Path:
     axes[0].legend(fontsize=7, ncol=2)
     fig.suptitle("jaxgear: shaft vibration accelerations (paper Fig. 6 quantity; grey lines: the paper's peak 1750 and dips 750/1500/2500 rpm)",
                  fontsize=9)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
