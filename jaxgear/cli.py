@@ -62,8 +62,9 @@ def params(config: Optional[Path] = ConfigOpt, set_: list[str] = SetOpt, toml: O
 
 @app.command()
 def simulate(
+    model: str = typer.Option("twospeed", "--model", help="twospeed (default) or gear_pair."),
     gear: int = typer.Option(2, "--gear", help="Engaged gear: 1 or 2."),
-    rpm: float = typer.Option(..., "--rpm", help="Input (pinion) speed, rev/min."),
+    rpm: Optional[float] = typer.Option(None, "--rpm", help="Input (pinion) speed, rev/min (twospeed)."),
     config: Optional[Path] = ConfigOpt,
     set_: list[str] = SetOpt,
     transient_periods: Optional[int] = typer.Option(None, "--transient-periods", help="Mesh periods discarded (default max(0.1 s, 300 T_h))."),
@@ -80,8 +81,13 @@ def simulate(
 ):
     """Simulate one operating point from the static equilibrium; write netCDF and a figure."""
     from jaxgear import io
+    from jaxgear.models import get_model
     from jaxgear.simulate import simulate as run, transient_periods as default_transient
 
+    if get_model(model).name == "gear_pair":
+        return _simulate_pair(config, set_, transient_periods, periods, steps, samples, out, plot, objective)
+    if rpm is None:
+        raise ParameterError("--rpm is required for the twospeed model (input speed, rev/min)")
     p = load_params(config, set_)
     _check_image(plot)
     from jaxgear.objectives import check_objective
@@ -111,6 +117,32 @@ def simulate(
     if not sim.ok:
         typer.echo(f"error: the simulation {ds.attrs['status'].replace('_', ' ')} (results kept in {out} with "
                    f"status={ds.attrs['status']}); try more --steps or --adaptive", err=True)
+        raise typer.Exit(EXIT_FAILED)
+
+
+def _simulate_pair(config, sets, transient, periods, steps, samples, out, plot, objective):
+    from jaxgear import io
+    from jaxgear.models.gear_pair import GearPairParams
+    from jaxgear.pair import PAIR_OBJECTIVES, simulate_pair
+
+    _check_image(plot)
+    for name in objective:
+        if name not in PAIR_OBJECTIVES:
+            raise ParameterError(f"objective {name!r} is not available for gear_pair: choose one of "
+                                 f"{', '.join(PAIR_OBJECTIVES)}")
+    base = GearPairParams.from_toml(config) if config is not None else GearPairParams()
+    p = _apply_sets(base, sets)
+    ds = simulate_pair(p, transient=transient, periods=periods, steps=steps, samples_per_period=samples)
+    io.write_netcdf(ds, out)
+    typer.echo(f"gear_pair at Omega = {p.frequency:g}: PPV {float(ds['ppv_X']):.10g}  RMS {float(ds['rms_X']):.10g}  "
+               f"min {float(ds['X'].min()):.4f}  max {float(ds['X'].max()):.4f}  (non-impact amplitude "
+               f"{ds.attrs['non_impact_amplitude']:.6g}), status {ds.attrs['status']}")
+    for name in objective:
+        typer.echo(f"  {name} = {float(ds[name]):.15g}")
+    typer.echo(f"wrote {out}")
+    _plot("pair_simulation_figure", ds, plot)
+    if ds.attrs["status"] != "ok":
+        typer.echo(f"error: the simulation diverged (results kept in {out}); try more --steps", err=True)
         raise typer.Exit(EXIT_FAILED)
 
 
@@ -251,8 +283,9 @@ def _speeds(rpm: str):
 
 @app.command("sensitivity")
 def sensitivity_command(
+    model: str = ModelOpt,
     gear: int = GearOpt,
-    rpm: str = typer.Option(..., "--rpm", help="Speeds averaged over: R or A:B:N."),
+    rpm: Optional[str] = typer.Option(None, "--rpm", help="Speeds averaged over: R or A:B:N (twospeed)."),
     objective: str = typer.Option("rms_Xm2", "--objective", help="ppv_/rms_/rms_ac_ of Xm<gear>, Xm0; rms_acc[_axis[_body]]."),
     only: Optional[str] = typer.Option(None, "--params", help="Comma-separated parameters (default: every continuous one)."),
     method: str = typer.Option("tangent", "--method", help="tangent (exact derivative) or ensemble (smoothed slope, for chaos)."),
@@ -269,15 +302,21 @@ def sensitivity_command(
     top: Optional[int] = typer.Option(None, "--top", help="Print only the N most sensitive parameters."),
 ):
     """Gradient of a vibration objective with respect to every parameter, as a sorted table and JSON."""
+    from jaxgear.models import get_model
     from jaxgear.sensitivity import sensitivity
 
-    p = load_params(config, set_)
+    spec = get_model(model)
+    base = spec.params_cls.from_toml(config) if config is not None else spec.params_cls()
+    p = _apply_sets(base, set_)
     names = [n.strip() for n in only.split(",") if n.strip()] if only else None
-    res = sensitivity(p, gear=gear, rpm=_speeds(rpm), objective=objective, parameters=names, method=method,
-                      mode=mode, check=not no_check, members=members, step=step, transient=transient_periods,
-                      periods=periods, steps=steps)
-    speeds = ", ".join(f"{r:g}" for r in res.rpm)
-    typer.echo(f"{objective} over {speeds} rpm (gear {gear}) = {res.value:.12g}  [{res.method}; regimes: "
+    if model == "gear_pair" and objective == "rms_Xm2":
+        objective = "rms_X"
+    res = sensitivity(p, gear=gear, rpm=_speeds(rpm) if rpm is not None else None, objective=objective,
+                      parameters=names, method=method, mode=mode, check=not no_check, members=members, step=step,
+                      transient=transient_periods, periods=periods, steps=steps, model=model)
+    where = (f"at frequency {p.frequency:g} (gear_pair)" if model == "gear_pair" else
+             f"over {', '.join(f'{r:g}' for r in res.rpm)} rpm (gear {gear})")
+    typer.echo(f"{objective} {where} = {res.value:.12g}  [{res.method}; regimes: "
                f"{', '.join(sorted(set(res.regimes)))}]")
     typer.echo(res.table(top))
     if out is not None:

@@ -279,3 +279,26 @@ def accelerations_figure(ds: xr.Dataset, path: str | Path) -> Path:
     fig.suptitle("jaxgear: shaft vibration accelerations (paper Fig. 6 quantity; grey lines: the paper's peak 1750 and dips 750/1500/2500 rpm)",
                  fontsize=9)
     return _save(fig, path)
+
+
+def pair_simulation_figure(ds: xr.Dataset, path: str | Path, *, periods: int = 8) -> Path:
+    """The gear pair at one frequency: time history, phase portrait with Poincare points, spectrum."""
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
+    n = min(ds.sizes["time"], periods * int(ds.attrs["samples_per_period"]))
+    t, X, Xd = ds["time"].values, ds["X"].values, ds["X_dot"].values
+    axes[0].plot(t[-n:], X[-n:], lw=0.8)
+    axes[0].set(xlabel="tau", ylabel="X", title=f"time history (last {periods} periods)")
+    axes[1].plot(X, Xd, lw=0.3)
+    axes[1].plot(ds["poincare_X"].values, ds["poincare_X_dot"].values, ".", ms=3, color="C3", label="Poincare")
+    axes[1].set(xlabel="X", ylabel="X'", title="phase portrait")
+    axes[1].legend(fontsize=8)
+    for ax in axes[:2]:
+        for level in (-1, 1):
+            (ax.axhline if ax is axes[0] else ax.axvline)(level, color="0.6", lw=0.6, ls="--")
+    keep = ds["order"].values <= 4
+    axes[2].plot(ds["order"].values[keep], ds["spectrum_X"].values[keep], lw=0.8)
+    axes[2].set(xlabel="f / f_excitation", ylabel="amplitude", title="spectrum of X")
+    fig.suptitle(f"jaxgear gear_pair: Omega = {ds.attrs['param_frequency']:g}, zeta = {ds.attrs['param_damping_ratio']:g}, "
+                 f"F_m = {ds.attrs['param_mean_force']:g}, F_a = {ds.attrs['param_force_amplitude']:g}: "
+                 f"PPV {float(ds['ppv_X']):.4f}")
+    return _save(fig, path)

@@ -136,11 +136,52 @@ def _zero_step(name: str, unit: str, params: Params, step: float) -> float:
     return step
 
 
-def sensitivity(params: Params | None = None, *, gear: int = 2, rpm, objective: str = "rms_Xm2",
+def _pair_sensitivity(params, objective, parameters, mode, check, transient, periods, steps) -> Sensitivity:
+    """The gear pair's objective at its `frequency` and its gradient (tangent method)."""
+    from jaxgear.models.gear_pair import GearPairParams
+    from jaxgear.pair import pair_objective, pair_parameters
+
+    params = GearPairParams() if params is None else params
+    allowed = pair_parameters(params)
+    names = list(allowed) if parameters is None else list(parameters)
+    for n in names:
+        if n not in allowed:
+            raise ParameterError(f"parameter {n!r} cannot be differentiated: choose among {', '.join(allowed)}")
+    regimes, mle = ["unchecked"], [math.nan]
+    if check:
+        from jaxgear.sweep import bifurcation
+
+        ds = bifurcation(params, model="gear_pair", param="frequency", values=[float(params.frequency)],
+                         sweep="independent", transient=transient, periods=periods, steps=steps, lyapunov=True)
+        regimes, mle = [str(ds["regime"].values[0])], [float(ds["mle"].values[0])]
+    theta = {n: float(getattr(params, n)) for n in names}
+    used = ("forward" if len(names) <= FORWARD_LIMIT else "reverse") if mode == "auto" else mode
+    J, ok, g = pair_objective(params, objective, theta, mode=used, transient=transient, periods=periods, steps=steps)
+    warnings = []
+    trusted = ok and regimes[0] != "chaotic" and all(math.isfinite(v) for v in g.values())
+    if regimes[0] == "chaotic":
+        warnings.append(f"chaotic at frequency {params.frequency:g} (maximal Lyapunov exponent > 0): gradient withheld")
+    if not ok:
+        warnings.append("the simulation diverged: no gradient")
+    table = {}
+    for n in names:
+        grad = g[n] if trusted else None
+        ls = None if grad is None or J == 0 else grad * theta[n] / J
+        table[n] = dict(value=theta[n], unit="-", gradient=grad, log_sensitivity=ls)
+    return Sensitivity(objective=objective, gear=0, rpm=[], value=J if ok else math.nan, values=[J],
+                       parameters=table, method=used, regimes=regimes, mle=mle, trusted=trusted, warnings=warnings,
+                       settings=dict(model="gear_pair", frequency=float(params.frequency)))
+
+
+def sensitivity(params: Params | None = None, *, gear: int = 2, rpm=None, objective: str = "rms_Xm2",
                 parameters: list[str] | None = None, method: str = "tangent", mode: str = "auto",
                 check: bool = True, members: int = 8, step: float = 0.05, seed: int = 0,
-                transient: int | None = None, periods: int | None = None, steps: int | None = None) -> Sensitivity:
+                transient: int | None = None, periods: int | None = None, steps: int | None = None,
+                model: str = "twospeed") -> Sensitivity:
     """The gradient of `objective`, averaged over the speeds `rpm`, with respect to `parameters`.
+
+    With `model='gear_pair'`, `params` are `GearPairParams`, the operating point is their
+    `frequency` (no `rpm`), the objectives `ppv_X`, `rms_X`, `rms_ac_X`, the method 'tangent'.
 
     Arguments:
         params: model parameters (default: the paper's).
@@ -155,6 +196,18 @@ def sensitivity(params: Params | None = None, *, gear: int = 2, rpm, objective: 
         members, step, seed: the ensemble's size, relative step (log space) and PRNG seed.
         transient, periods, steps: as `simulate` (its defaults when None).
     """
+    if model == "gear_pair":
+        if method != "tangent":
+            raise ParameterError("method = 'ensemble' is available for the twospeed model only")
+        if mode not in MODES:
+            raise ParameterError(f"mode = {mode!r} is not a mode: choose one of {', '.join(MODES)}")
+        return _pair_sensitivity(params, objective, parameters, mode, check, transient, periods, steps)
+    if model != "twospeed":
+        from jaxgear.models import get_model
+
+        get_model(model)
+    if rpm is None:
+        raise ParameterError("--rpm is required for the twospeed model (one speed or A:B:N)")
     params = Params() if params is None else params
     gear = twospeed.check_gear(gear)
     objectives.check_objective(objective, gear)
