@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv run test bench clean
+.PHONY: venv run test bench validate clean
 
 venv: $(STAMP)
 
@@ -26,6 +26,21 @@ run: venv
 bench: venv
 	$(BIN)/python benchmarks/bifurcation_bench.py 1024
 	$(BIN)/python benchmarks/gradient_bench.py
+
+# The validation page (docs/validation.md): each figure's script runs if its result is missing
+# (about 30 minutes from nothing on 2 cores: Figs. 16 and 17 are 10 minutes each), then the page.
+RES := results/examples
+validate: venv $(RES)/fig07_09.nc $(RES)/fig11_13.nc $(RES)/fig15.nc $(RES)/fig16.nc $(RES)/fig17.nc results/fig6_accelerations.nc
+	$(BIN)/python examples/validate.py
+
+$(RES)/fig07_09.nc $(RES)/fig11_13.nc $(RES)/fig15.nc: | venv
+	$(BIN)/python examples/paper_bifurcation.py $(basename $(notdir $@))
+
+$(RES)/fig16.nc $(RES)/fig17.nc: | venv
+	$(BIN)/python examples/paper_lyapunov.py $(basename $(notdir $@))
+
+results/fig6_accelerations.nc: | venv
+	$(BIN)/jaxgear accelerations --out $@ --plot docs/figures/fig06_accelerations.png
 
 test: venv
 	$(BIN)/python -m pytest -q

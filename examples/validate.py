@@ -1,0 +1,241 @@
+"""Write docs/validation.md: the paper's reported numbers beside what jaxgear finds, row by row, with verdicts.
+
+Reads the results of the figure scripts (run by `make validate` when missing):
+
+    results/examples/fig07_09.nc, fig11_13.nc, fig15.nc   <- examples/paper_bifurcation.py
+    results/examples/fig16.nc, fig17.nc                   <- examples/paper_lyapunov.py
+    results/fig6_accelerations.nc                         <- jaxgear accelerations
+and runs the gear-pair checks itself (about a minute). Every number in the jaxgear column is
+computed here from those files; the verdicts are the developers' reading of them, written
+beside the reason.
+
+Run: .venv/bin/python examples/validate.py
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+import jaxgear  # noqa: F401  (before jax)
+from jaxgear.models.gear_pair import GearPairParams, non_impact_amplitude
+from jaxgear.sweep import bifurcation
+
+ROOT = Path(__file__).resolve().parents[1]
+RES = ROOT / "results" / "examples"
+FIG = ROOT / "docs" / "figures"
+
+
+def load(name):
+    path = RES / f"{name}.nc" if name != "fig6" else ROOT / "results" / "fig6_accelerations.nc"
+    with xr.open_dataset(path, engine="scipy") as ds:
+        return ds.load()
+
+
+def ranges(rpm, mask, fmt=".0f"):
+    """Contiguous runs of `mask` over `rpm` as 'a-b' (a single point as 'a')."""
+    rpm = np.asarray(rpm)
+    out, start = [], None
+    for i, m in enumerate(mask):
+        if m and start is None:
+            start = i
+        if start is not None and (not m or i == len(mask) - 1):
+            end = i if m else i - 1
+            out.append(f"{rpm[start]:{fmt}}" if start == end else f"{rpm[start]:{fmt}}-{rpm[end]:{fmt}}")
+            start = None
+    return ", ".join(out) if out else "none"
+
+
+def biggest_jump(x, v, fmt=".0f"):
+    d = np.abs(np.diff(v))
+    i = int(np.nanargmax(d))
+    return f"{x[i]:{fmt}}->{x[i + 1]:{fmt}} (change {d[i]:.2f})"
+
+
+def bistable(x, f, b, tol):
+    return ranges(x, np.abs(f - b) > tol)
+
+
+def bifurcation_rows():
+    rows = []
+    d1 = load("fig07_09")
+    rpm = d1["rpm"].values
+    for name, fig, paper in (("Xm1", "Fig. 7", "quasi-periodic to 15700; chaos 15800-16470 fwd / 15320-16090 bwd; "
+                                                  "jumps 15700 fwd, 14650 bwd; bistable 15230-15700, 18100-20000"),
+                             ("Xm0", "Fig. 9", "chaos 15510-17450; jumps 14560 / 15510; bistable 14560-15510, "
+                                               "19050-20000")):
+        f = d1[f"ppv_{name}"].sel(direction="forward").values
+        b = d1[f"ppv_{name}"].sel(direction="backward").values
+        reg = d1["regime"].values
+        irregular = ranges(rpm, np.any(np.isin(reg, ["irregular", "chaotic"]), axis=0))
+        ours = (f"no irregular motion ({irregular}); regimes {sorted(set(reg.ravel()))}; biggest PPV jump fwd "
+                f"{biggest_jump(rpm, f)}, bwd {biggest_jump(rpm, b)}; fwd/bwd differ at {bistable(rpm, f, b, 0.05)}")
+        verdict = ("**agrees qualitatively**: a hysteresis band with jumps both ways below the mesh-1 resonance "
+                   "(16758 rpm linear), ~2000 rpm lower than the paper's; **disagrees** on chaos: none with the published "
+                   "data (the 1st-gear static deflection, 27 um, exceeds E = 20 um and keeps the teeth in contact; "
+                   "MODEL.md Sec. 8 item 2 expected this)")
+        rows.append((fig, f"X_{name[1:]} 1st gear: {paper}", ours, verdict, "examples/paper_bifurcation.py fig07_09"))
+    d2 = load("fig11_13")
+    rpm = d2["rpm"].values
+    lyap = load("fig16").sel(bearing_stiffness=3.5e7)
+    chaos_default = ranges(lyap["rpm"].values, lyap["regime"].values == "chaotic")
+    for name, fig, paper in (("Xm2", "Fig. 11", "quasi-periodic 1000-3250; chaos 3291-3578, 4819-6156, 8065-8829, "
+                                                   "11030-11500 (fwd); quasi-periodic 11600-20000"),
+                             ("Xm0", "Fig. 13", "chaos 3196-3578, 4915-6156, 7970-8925, 11030-11690, 13980-14370")):
+        reg = d2["regime"].sel(direction="forward").values
+        ours = (f"aperiodic (irregular) fwd {ranges(rpm, reg == 'irregular')}; chaotic by the MLE (Fig. 16 run, "
+                f"default k_b) {chaos_default}")
+        verdict = ("**agrees qualitatively**: 2nd gear regular at low speed, chaotic over a wide middle band, regular "
+                   "at the top; **disagrees** on the band structure: one broad band instead of four narrow ones "
+                   "(the paper's bands bracket the linear critical speeds 3163-3354, 5032-6327, 10063, 11799 rpm)")
+        rows.append((fig, f"X_{name[1:]} 2nd gear: {paper}", ours, verdict, "examples/paper_bifurcation.py fig11_13"))
+    d15 = load("fig15")
+    reg = d15["regime"].values.ravel()
+    rows.append(("Fig. 15", "TVMS ratio k0/A_k at 11100 rpm: chaos for 3.33-13.72, quasi-periodic 13.72-20",
+                 f"regimes over 3.33-20 (both ways): {sorted(set(reg))}; no threshold",
+                 "**disagrees**: irregular for every ratio; with E = 20 um the STE, not the TVMS, drives the motion "
+                 "(static deflection 6 um << E), as MODEL.md Sec. 8 item 6 predicted; the paper's threshold needs a "
+                 "smaller STE (with E = 0-5 um the motion is regular for every ratio)", "examples/paper_bifurcation.py fig15"))
+    return rows
+
+
+def lyapunov_rows():
+    rows = []
+    d16 = load("fig16")
+    band = (d16["rpm"] >= 3000) & (d16["rpm"] <= 15000)
+    parts = []
+    for k in d16["bearing_stiffness"].values:
+        sel = d16.sel(bearing_stiffness=k)
+        frac = float((sel["regime"].values[band.values] == "chaotic").mean())
+        parts.append(f"k_b = {k:.3g}: chaotic {ranges(sel['rpm'].values, sel['regime'].values == 'chaotic')} "
+                     f"(fraction of 3000-15000: {frac:.2f})")
+    rows.append(("Fig. 16", "support stiffness (MLE, 2nd gear): 1e6 N/m high MLE at 3101-3482, 7874-8447, 10640-11310; "
+                            "3.5e7 weaker; 8e9: those vanish, new chaos 6538-8065",
+                 "; ".join(parts),
+                 "**agrees qualitatively** that stiffer supports shrink the chaotic share and move the band; "
+                 "**disagrees** in detail: the new chaos with 8e9 N/m appears at low speed, not at 6538-8065 rpm",
+                 "examples/paper_lyapunov.py fig16"))
+    d17 = load("fig17")
+    band = (d17["rpm"] >= 3000) & (d17["rpm"] <= 15000)
+    parts = []
+    for e in d17["ste_amplitude"].values:
+        sel = d17.sel(ste_amplitude=e)
+        frac = float((sel["regime"].values[band.values] == "chaotic").mean())
+        parts.append(f"E = {1e6 * e:.0f} um: fraction chaotic {frac:.2f}")
+    rows.append(("Fig. 17", "STE 20 -> 120 -> 300 um enlarges chaos (300 um: 3578-6060, 7683-8543; X_m0 4437-6251)",
+                 "; ".join(parts),
+                 "**disagrees**: a large STE makes the motion regular (periodic-34 with double-sided impacts). Likely "
+                 "reason: MODEL.md's ungated mesh damping (c_m edot reaches ~23 kN at 300 um, 10000 rpm); the "
+                 "`gate_damping` option exists to test it", "examples/paper_lyapunov.py fig17"))
+    return rows
+
+
+def fig6_row():
+    ds = load("fig6")
+    v = ds["rms_acceleration"].sel(gear=1, shaft="input", axis="y").values
+    rpm = ds["rpm"].values
+    peak = rpm[int(np.argmax(v))]
+    dips = [f"{r:.0f}" for i, r in enumerate(rpm[1:-1], 1) if v[i] < v[i - 1] and v[i] < v[i + 1]]
+    return ("Fig. 6", "test rig: vibration largest at 1750 rpm, dips at 750, 1500, 2500 rpm; predicted level falls "
+                      "above 1750 rpm",
+            f"1st gear input shaft y: maximum at {peak:.0f} rpm ({v.max():.0f} m/s^2), local minima at "
+            f"{', '.join(dips) or 'none'}; level falls after the maximum",
+            "**disagrees** in the speeds (the maximum is the 895.9 Hz mode met at 2150 rpm); the rig's torque and "
+            "sensor positions are unknown and isotropic supports fix x:y:z per body (MODEL.md Sec. 6)",
+            "jaxgear accelerations")
+
+
+def gear_pair_rows():
+    t0 = time.perf_counter()
+    p = GearPairParams(damping_ratio=0.05, mean_force=0.1, force_amplitude=0.02)
+    W = np.linspace(0.5, 1.3, 81)
+    ds = bifurcation(p, model="gear_pair", param="frequency", values=W, sweep="both")
+    f = ds["ppv_X"].isel(direction=0).values / 2
+    b = ds["ppv_X"].isel(direction=1).values / 2
+    A = non_impact_amplitude(p, W)
+    linear = A < p.mean_force
+    err = float(np.max(np.abs(f[linear] / A[linear] - 1)))
+    differ = np.abs(f - b) > 0.02
+    _figure(W, f, b, A, p)
+    rows = [("gear pair", "non-impact response: mean 1 + F_m, amplitude F_a / sqrt((1 - W^2)^2 + (2 zeta W)^2) while "
+                          "A < F_m (Kahraman & Singh 1990)",
+             f"zeta 0.05, F_m 0.1, F_a 0.02: forward branch amplitude within {err:.1e} of the closed form at the "
+             f"{int(linear.sum())} frequencies where A < F_m",
+             "**agrees** (finite record: PPV on a 128-step grid, 3e-4)", "examples/validate.py"),
+            ("gear pair", "jump phenomenon: softening, hysteresis below the linear resonance, two coexisting branches",
+             f"forward and backward branches differ at W = {ranges(W, differ, '.2f')} (forward jump "
+             f"{biggest_jump(W, f, '.2f')}, backward {biggest_jump(W, b, '.2f')} in amplitude)",
+             "**agrees**: the backward sweep rides the impacting branch down to the jump-down frequency, the forward one "
+             "stays on the linear branch up to the jump-up one", "examples/validate.py")]
+    return rows, time.perf_counter() - t0
+
+
+def _figure(W, f, b, A, p):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
+    ax.plot(W, A, "k-", lw=1, label="closed form (non-impact)")
+    ax.plot(W, f, "o", ms=3, color="C0", label="forward sweep")
+    ax.plot(W, b, "x", ms=4, color="C3", label="backward sweep")
+    ax.axhline(p.mean_force, color="0.6", ls="--", lw=0.8, label="A = F_m: contact loss")
+    ax.set(xlabel="Omega = w / w_n", ylabel="amplitude (PPV / 2)", ylim=(0, max(1.5 * p.mean_force, np.nanmax(b) * 1.1)),
+           title=f"gear pair frequency response, zeta {p.damping_ratio}, F_m {p.mean_force}, F_a {p.force_amplitude}")
+    ax.legend(fontsize=8)
+    fig.savefig(FIG / "gear_pair_frc.png", dpi=110)
+    plt.close(fig)
+
+
+CONCLUSIONS = [
+    ("(1) 2nd gear far more nonlinear than 1st; chaos below 14000 rpm in 2nd gear; routes via quasi-periodic motion; "
+     "hysteresis", "**agrees** that 2nd gear is the nonlinear one and chaotic mostly below ~15000 rpm, and that 1st "
+                   "gear shows hysteresis near its mesh resonance; the route to chaos is not resolved at 200 speeds"),
+    ("(2) small TVMS ratios (3.33-13.72) cause chaos, larger (13.72-20) quasi-stable motion",
+     "**disagrees** with the published data: the STE dominates; no TVMS threshold (Fig. 15 row)"),
+    ("(3) stiffer bearings reduce, then remove chaos", "**agrees qualitatively**: the chaotic share of 3000-15000 rpm "
+                                                      "falls with k_b (Fig. 16 row; the 256 x 64 map: 0.93 -> ~0.80)"),
+    ("(4) a large STE (300 um) enlarges chaos", "**disagrees**: a large STE makes the motion regular (Fig. 17 row)"),
+]
+
+
+def main():
+    import shutil
+
+    for name in ("fig07_09", "fig11_13", "fig15", "fig16", "fig17"):  # the figures the page shows
+        if (RES / f"{name}.png").exists():
+            shutil.copyfile(RES / f"{name}.png", FIG / f"{name}.png")
+    rows = bifurcation_rows() + lyapunov_rows() + [fig6_row()]
+    pair_rows, pair_s = gear_pair_rows()
+    rows += pair_rows
+    lines = ["# Validation: the paper side by side, and the classic gear pair",
+             "",
+             "Generated by `make validate` (`examples/validate.py`): each row gives the paper's reported numbers "
+             "(MODEL.md Sec. 8), what jaxgear finds with the published data (numbers computed from the result files "
+             "of the script named in the last column), and a verdict with its likely reason. Figures: "
+             "`docs/figures/fig07_09.png`, `fig11_13.png`, `fig15.png`, `fig16.png`, `fig17.png`, "
+             "`fig06_accelerations.png`, `gear_pair_frc.png`.",
+             "",
+             "| figure | paper | jaxgear | verdict | script |",
+             "|---|---|---|---|---|"]
+    for fig, paper, ours, verdict, script in rows:
+        path = script.split()[0]
+        link = f"[`{script}`](../{path})" if path.endswith(".py") else f"`{script}`"
+        lines.append(f"| {fig} | {paper} | {ours} | {verdict} | {link} |")
+    lines += ["", "## The paper's four conclusions", "", "| conclusion | verdict |", "|---|---|"]
+    lines += [f"| {c} | {v} |" for c, v in CONCLUSIONS]
+    lines += ["", "## Figures", "",
+              "![Figs. 7 and 9](figures/fig07_09.png)", "", "![Figs. 11 and 13](figures/fig11_13.png)", "",
+              "![Fig. 15](figures/fig15.png)", "", "![Fig. 16](figures/fig16.png)", "", "![Fig. 17](figures/fig17.png)",
+              "", "![Fig. 6](figures/fig06_accelerations.png)", "", "![gear pair](figures/gear_pair_frc.png)", "",
+              f"(gear-pair checks: {pair_s:.0f} s on this machine.)", ""]
+    (ROOT / "docs" / "validation.md").write_text("\n".join(lines))
+    print(f"wrote docs/validation.md ({len(rows)} rows) and docs/figures/gear_pair_frc.png")
+
+
+if __name__ == "__main__":
+    main()
