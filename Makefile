@@ -30,7 +30,7 @@ bench: venv
 # The validation page (docs/validation.md): each figure's script runs if its result is missing
 # (about 30 minutes from nothing on 2 cores: Figs. 16 and 17 are 10 minutes each), then the page.
 RES := results/examples
-validate: venv $(RES)/fig07_09.nc $(RES)/fig11_13.nc $(RES)/fig15.nc $(RES)/fig16.nc $(RES)/fig17.nc results/fig6_accelerations.nc
+validate: venv $(RES)/fig07_09.nc $(RES)/fig11_13.nc $(RES)/fig15.nc $(RES)/fig16.nc $(RES)/fig17.nc $(RES)/responses.nc results/fig6_accelerations.nc
 	$(BIN)/python examples/validate.py
 
 $(RES)/fig07_09.nc $(RES)/fig11_13.nc $(RES)/fig15.nc: | venv
@@ -38,6 +38,9 @@ $(RES)/fig07_09.nc $(RES)/fig11_13.nc $(RES)/fig15.nc: | venv
 
 $(RES)/fig16.nc $(RES)/fig17.nc: | venv
 	$(BIN)/python examples/paper_lyapunov.py $(basename $(notdir $@))
+
+$(RES)/responses.nc: | venv
+	$(BIN)/python examples/paper_responses.py
 
 results/fig6_accelerations.nc: | venv
 	$(BIN)/jaxgear accelerations --out $@ --plot docs/figures/fig06_accelerations.png

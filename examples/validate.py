@@ -4,6 +4,7 @@ Reads the results of the figure scripts (run by `make validate` when missing):
 
     results/examples/fig07_09.nc, fig11_13.nc, fig15.nc   <- examples/paper_bifurcation.py
     results/examples/fig16.nc, fig17.nc                   <- examples/paper_lyapunov.py
+    results/examples/responses.nc                         <- examples/paper_responses.py
     results/fig6_accelerations.nc                         <- jaxgear accelerations
 and runs the gear-pair checks itself (about a minute). Every number in the jaxgear column is
 computed here from those files; the verdicts are the developers' reading of them, written
@@ -133,6 +134,31 @@ def lyapunov_rows():
     return rows
 
 
+def response_rows():
+    """Figs. 8, 10, 12, 14: the paper's words at single speeds against jaxgear's regime there."""
+    ds = load("responses")
+    rows = []
+    for fig in dict.fromkeys(ds["figure"].values):
+        sel = ds.where(ds["figure"] == fig, drop=True)
+        parts, agree = [], 0
+        for r, words, regime, mle in zip(sel["rpm"].values, sel["paper"].values, sel["regime"].values,
+                                         sel["mle"].values):
+            paper_chaos = "chaotic" in str(words)
+            ours_chaos = str(regime) == "chaotic"
+            agree += paper_chaos == ours_chaos
+            parts.append(f"{r:.0f} rpm: paper {words}; jaxgear {regime} (MLE {mle:.0f} 1/s)")
+        n = sel.sizes["point"]
+        gear = int(sel["gear"].values[0])
+        verdict = (f"chaotic-or-not agrees at {agree} of {n} speeds; " +
+                   ("**disagrees**: no chaos in 1st gear (see Figs. 7/9)" if gear == 1 else
+                    "**agrees qualitatively** where the speed lies inside or outside jaxgear's broad chaotic band, "
+                    "**disagrees** at the paper's narrow bands (3400 rpm) and at its regular points inside our band"))
+        label = {"fig08": "Fig. 8", "fig10": "Fig. 10", "fig12": "Fig. 12", "fig14": "Fig. 14"}[str(fig)]
+        rows.append((label, f"phase portraits of {sel['observable'].values[0]}, gear {gear}, at the speeds the text "
+                            "describes", "; ".join(parts), verdict, "examples/paper_responses.py"))
+    return rows
+
+
 def fig6_row():
     ds = load("fig6")
     v = ds["rms_acceleration"].sel(gear=1, shaft="input", axis="y").values
@@ -209,7 +235,7 @@ def main():
     for name in ("fig07_09", "fig11_13", "fig15", "fig16", "fig17"):  # the figures the page shows
         if (RES / f"{name}.png").exists():
             shutil.copyfile(RES / f"{name}.png", FIG / f"{name}.png")
-    rows = bifurcation_rows() + lyapunov_rows() + [fig6_row()]
+    rows = bifurcation_rows() + response_rows() + lyapunov_rows() + [fig6_row()]
     pair_rows, pair_s = gear_pair_rows()
     rows += pair_rows
     lines = ["# Validation: the paper side by side, and the classic gear pair",
@@ -218,7 +244,8 @@ def main():
              "(MODEL.md Sec. 8), what jaxgear finds with the published data (numbers computed from the result files "
              "of the script named in the last column), and a verdict with its likely reason. Figures: "
              "`docs/figures/fig07_09.png`, `fig11_13.png`, `fig15.png`, `fig16.png`, `fig17.png`, "
-             "`fig06_accelerations.png`, `gear_pair_frc.png`.",
+             "`fig06_accelerations.png`, `gear_pair_frc.png`, and the single-speed `fig08.png`, `fig10.png`, `fig12.png`, "
+             "`fig14.png`.",
              "",
              "| figure | paper | jaxgear | verdict | script |",
              "|---|---|---|---|---|"]
@@ -230,6 +257,8 @@ def main():
     lines += [f"| {c} | {v} |" for c, v in CONCLUSIONS]
     lines += ["", "## Figures", "",
               "![Figs. 7 and 9](figures/fig07_09.png)", "", "![Figs. 11 and 13](figures/fig11_13.png)", "",
+              "![Fig. 8](figures/fig08.png)", "", "![Fig. 10](figures/fig10.png)", "",
+              "![Fig. 12](figures/fig12.png)", "", "![Fig. 14](figures/fig14.png)", "",
               "![Fig. 15](figures/fig15.png)", "", "![Fig. 16](figures/fig16.png)", "", "![Fig. 17](figures/fig17.png)",
               "", "![Fig. 6](figures/fig06_accelerations.png)", "", "![gear pair](figures/gear_pair_frc.png)", "",
               f"(gear-pair checks: {pair_s:.0f} s on this machine.)", ""]
