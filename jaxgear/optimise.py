@@ -83,6 +83,10 @@ class _Diverged(Exception):
     pass
 
 
+class _Budget(Exception):
+    pass
+
+
 def optimise(params: Params | None = None, *, gear: int = 2, rpm, objective: str = "rms_Xm2",
              parameters: tuple[str, ...] = ("bearing_stiffness",), bounds: dict, starts: int = 1,
              max_evaluations: int = 30, tolerance: float = 1e-6, check: bool = True,
@@ -180,6 +184,8 @@ def optimise(params: Params | None = None, *, gear: int = 2, rpm, objective: str
         # quasi-Newton model's first (identity-Hessian) step is a sensible change of p.
         key = tuple(np.round(w, 14))
         if key not in cache:
+            if len(cache) >= budget:  # scipy's maxfun may be overrun inside a line search; the budget may not
+                raise _Budget()
             J, g = evaluate(w)
             if not scale:
                 scale.append(abs(J) if J != 0 else 1.0)
@@ -192,14 +198,16 @@ def optimise(params: Params | None = None, *, gear: int = 2, rpm, objective: str
         res = minimize(fun, start, jac=True, method="L-BFGS-B", bounds=[(0.0, float(s_)) for s_ in span],
                        options=dict(maxfun=budget, ftol=tolerance, gtol=1e-12, maxcor=10))
         end, J_end, message, success = res.x, float(res.fun) * scale[0], str(res.message), bool(res.success)
-    except _Diverged as err:
+    except (_Diverged, _Budget) as err:
         searched = [h for h in history if h["phase"] == "search"]
         if not searched:
             raise ParameterError(f"{err}; choose other bounds or more --steps") from None
         last = min(searched, key=lambda h: h["objective"])
         end = np.log(np.array([last["values"][n] for n in names]) / lo)
-        J_end, message, success = last["objective"], str(err), False
-        warnings.append(str(err))
+        J_end, success = last["objective"], False
+        message = str(err) if isinstance(err, _Diverged) else f"STOP: the budget of {max_evaluations} evaluations is spent"
+        if isinstance(err, _Diverged):
+            warnings.append(str(err))
     if J0 is None:
         J0 = history[0]["objective"]
     best = (end, J_end)

@@ -216,3 +216,27 @@ def test_log_sensitivity_of_zero_parameter_is_zero_not_nan():
     res = sensitivity(rpm=RPM, parameters=["tvms_phase"], check=False, **SHORT)
     row = res.parameters["tvms_phase"]
     assert row["value"] == 0.0 and row["log_sensitivity"] == 0.0 and math.isfinite(row["gradient"])
+
+
+def test_objective_is_what_bifurcation_reports():
+    from jaxgear.sweep import bifurcation
+
+    ds = bifurcation(Params(), gear=2, rpm=[RPM, 3400.0], sweep="independent", transient=SHORT["transient"],
+                     periods=SHORT["periods"])
+    band = objectives.make_band(Params(), 2, [RPM, 3400.0], **SHORT)
+    for name in ("rms_Xm2", "ppv_Xm0"):
+        v, ok, _ = objectives.band_values(Params(), 2, band, name)
+        np.testing.assert_allclose(v, ds[name].values, rtol=1e-10)
+
+
+def test_cli_optimise_writes_history_and_figure(tmp_path, capsys):
+    out = tmp_path / "opt.json"
+    code = main(["optimise", "--rpm", "3000", "--bounds", "1e7:1e9", "--objective", "rms_acc_y_p", "--starts", "3",
+                 "--max-evaluations", "8", "--transient-periods", "120", "--periods", "34", "--out", str(out),
+                 "--plot", str(tmp_path / "opt.png")])
+    assert code == 0 and (tmp_path / "opt.png").exists()
+    data = json.loads(out.read_text())
+    assert data["evaluations"] == len(data["history"]) <= 8
+    assert data["final"]["objective"] <= data["initial"]["objective"]
+    assert [h["phase"] for h in data["history"][:3]] == ["scout"] * 3
+    assert "evaluations" in capsys.readouterr().out
