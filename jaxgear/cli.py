@@ -263,15 +263,21 @@ def chaos_map(
     out: Path = OutOpt,
     plot: Optional[Path] = typer.Option(None, "--plot", help="Colour map of the exponent, chaotic region outlined."),
     strict: bool = StrictOpt,
+    chunk: Optional[int] = typer.Option(None, "--chunk", help="Run N values of the parameter at a time, storing each chunk (progress, --resume)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted --chunk run from its stored chunks."),
 ):
     """Map of the maximal Lyapunov exponent over (parameter x speed): mle over (NAME, rpm)."""
-    bifurcation(model=model, gear=gear, rpm=rpm, sweep="independent", param=param, values=values, config=config,
-                set_=set_, transient_periods=transient_periods, periods=periods, steps=steps, chunks=None, overlap=8,
-                members=1, out=out, plot=None, strict=False, lyapunov=True)
     import xarray as xr
 
-    with xr.open_dataset(out, engine="scipy") as ds:
-        ds.load()
+    if chunk is None and not resume:
+        bifurcation(model=model, gear=gear, rpm=rpm, sweep="independent", param=param, values=values,
+                    config=config, set_=set_, transient_periods=transient_periods, periods=periods, steps=steps,
+                    chunks=None, overlap=8, members=1, out=out, plot=None, strict=False, lyapunov=True)
+        with xr.open_dataset(out, engine="scipy") as ds:
+            ds.load()
+    else:
+        ds = _chunked_map(model, gear, rpm, param, values, config, set_, transient_periods, periods, steps, out,
+                          chunk or 1, resume)
     _plot("chaos_map_figure", ds, plot)
     if strict and ds.attrs["n_failed"]:
         raise typer.Exit(EXIT_FAILED)
@@ -442,6 +448,31 @@ def _plot(figure: str, data, plot) -> None:
 
         getattr(figures, figure)(data, plot)
         typer.echo(f"wrote {plot}")
+
+
+def _chunked_map(model, gear, rpm, param, values, config, sets, transient, periods, steps, out, chunk, resume):
+    from jaxgear.chunked import run_chunked
+    from jaxgear.models import get_model
+    from jaxgear.sweep import bifurcation as sweep
+
+    _check_image(None)
+    spec = get_model(model)
+    base = spec.params_cls.from_toml(config) if config is not None else spec.params_cls()
+    p = _apply_sets(base, sets)
+    speeds = parse_axis(rpm, "--rpm") if spec.has_speed else None
+    axis_values = parse_axis(values, "--values")
+
+    def run(part):
+        return sweep(p, model=model, gear=gear, rpm=speeds, param=param, values=part, sweep="independent",
+                     transient=transient, periods=periods, steps=steps, lyapunov=True)
+
+    settings = dict(model=model, gear=gear, rpm=None if speeds is None else speeds.tolist(), param=param,
+                    transient=transient, periods=periods, steps=steps, params=p.to_dict())
+    ds = run_chunked(run, param, axis_values, 1 if speeds is None else len(speeds), chunk, out, settings,
+                     resume=resume)
+    typer.echo(f"{ds.attrs['n_points']} points in {ds.attrs['chunks']} chunks, {ds.attrs['elapsed_s']:.1f} s of "
+               f"sweeping; {ds.attrs['n_failed']} failed; wrote {out}")
+    return ds
 
 
 def _check_image(plot):
