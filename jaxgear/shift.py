@@ -333,7 +333,7 @@ class ShiftResult:
     output_torque_after: float  # N m, mean over the last 5 ms
     output_torque_min: float  # N m, after the ramp-down
     torque_dip: float  # N m, before - min
-    torque_hole: float  # s, time |output torque| spends below half the lesser of its levels before and after
+    torque_hole: float  # s, time the output torque spends below half the lesser of its levels before and after
     peak_mesh_force: tuple  # N, (new stage, final drive), every step after the release
     peak_lock_force: tuple  # N, every step after the lock (the re-engagement under the torque ramp)
     steady_mesh_force: tuple  # N, mean over the last 5 ms
@@ -398,8 +398,9 @@ def _report(m, a, b, rpm, schedule, s) -> ShiftResult:
     after_down = t >= schedule.ramp_down
     T_min = float(s["min_output"][-1])  # over every step after the ramp-down
     T_after = float(T_out[last].mean())
-    level = 0.5 * min(abs(T_before), abs(T_after))
-    hole = float(np.sum(after_down & (np.abs(T_out) < level)) * (t[1] - t[0]))
+    # drive torque below half the lesser of its levels before and after; a negative (braking) output counts
+    level = 0.5 * min(T_before, T_after)
+    hole = float(np.sum(after_down & (T_out < level)) * (t[1] - t[0]))
     peak = tuple(float(v) for v in s["peak_after_release"][-1])
     peak_lock = tuple(float(v) for v in s["peak_after_lock"][-1])
     steady = tuple(float(v) for v in s["mesh_force"][last].mean(axis=0))
