@@ -24,6 +24,8 @@ run: venv
 
 # Speed: the paper's Fig. 11 at 1024 speeds, both directions (benchmarks/results/latest.json).
 bench: venv
+	$(BIN)/python -m pip install --quiet -r benchmarks/requirements.txt
+	$(BIN)/python benchmarks/compare_bench.py
 	$(BIN)/python benchmarks/bifurcation_bench.py 1024
 	$(BIN)/python benchmarks/gradient_bench.py
 

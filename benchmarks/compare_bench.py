@@ -1,0 +1,226 @@
+"""jaxgear against the tools a user would pick instead, on the same work, in one process.
+
+Work: M independent points of the paper's 2nd-gear speed axis (1000-20000 rpm), each from the
+static equilibrium, `TRANSIENT` + `RECORD` mesh periods (shorter than the defaults so that the
+slow baselines finish; every method does exactly this work). Methods:
+
+1. jaxgear's batched sweep (`sweep.bifurcation`, independent mode; RK4, h <= 1 us; XLA devices = cores);
+2. scipy `solve_ivp` DOP853 and RK45 over the NumPy vector field (`numpy_model.rhs`, tested equal to
+   jaxgear's to 1e-12), looping over the points, at the loosest rtol that meets the accuracy target;
+3. numba: a compiled fixed-step RK4 of the same NumPy vector field, serial and `prange` on all cores;
+4. a hand-written `lax.scan` RK4 of jaxgear's own vector field (diffrax's overhead).
+
+Matched accuracy: at a regular point (3000 rpm) every method's Poincare samples of X_m2 over the
+record must lie within TOL of a scipy DOP853 rtol 1e-12 reference. Reported: points/s and RHS
+evaluations/s of each, ratios to jaxgear, the extrapolated time for the paper's Fig. 11 (1024
+speeds x 2 directions, default transient and record), compile times. Writes
+benchmarks/results/compare.json. Run: `make bench` (installs numba from benchmarks/requirements.txt).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jaxgear  # noqa: F401  (before jax: x64, one device per core)
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from jaxgear.models import twospeed
+from jaxgear.params import Params
+from jaxgear.simulate import mesh_period, steps_per_period
+from jaxgear.sweep import bifurcation
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import numpy_model  # noqa: E402
+
+TRANSIENT, RECORD = 60, 34
+TOL = 1e-5  # max |X_m2 - X_ref| at the Poincare samples
+M = int(os.environ.get("COMPARE_POINTS", 64))
+SCIPY_POINTS = int(os.environ.get("COMPARE_SCIPY_POINTS", 4))
+
+
+def poincare_X(model, states):
+    """G_2 . q at the sections t_k = k T, where e(t_k) = e_0 + E is the same at every k: x_m2 + e(t_k) (m)."""
+    return states[:, :20] @ np.asarray(model.G[0])
+
+
+def reference(p, rpm):
+    m = twospeed.assemble(p, 2, rpm)
+    T = float(m.mesh_period)
+    t_eval = T * (TRANSIENT + np.arange(RECORD))  # the sweep's sections: t_rec + p T, p = 0 .. RECORD - 1
+    args = numpy_model.arrays(m)
+    sol = solve_ivp(lambda t, y: numpy_model.rhs(t, y, *args), (0.0, t_eval[-1]),
+                    np.asarray(twospeed.static_equilibrium(m)), method="DOP853", t_eval=t_eval, rtol=1e-12,
+                    atol=1e-16)
+    return m, sol.y.T
+
+
+def scipy_point(m, method, rtol, t_eval):
+    args = numpy_model.arrays(m)
+    sol = solve_ivp(lambda t, y: numpy_model.rhs(t, y, *args), (0.0, t_eval[-1]),
+                    np.asarray(twospeed.static_equilibrium(m)), method=method, t_eval=t_eval, rtol=rtol,
+                    atol=rtol * 1e-6)
+    return sol.y.T, sol.nfev
+
+
+def main():
+    import numba
+
+    p = Params()
+    out = dict(machine=platform.processor() or platform.machine(), cores=os.cpu_count(), devices=len(jax.devices()),
+               versions=dict(jax=jax.__version__, numba=numba.__version__, numpy=np.__version__),
+               work=dict(points=M, transient=TRANSIENT, record=RECORD, tolerance=TOL))
+    rpm = np.linspace(1000.0, 20000.0, M)
+    steps = np.array([steps_per_period(p, 2, r) for r in rpm])
+    n_steps = steps * (TRANSIENT + RECORD)
+    out["work"]["rk4_steps"] = int(n_steps.sum())
+    # --- accuracy at a regular point ------------------------------------------------
+    m_ref, y_ref = reference(p, 3000.0)
+    X_ref = poincare_X(m_ref, y_ref)
+    T = float(m_ref.mesh_period)
+    t_eval = T * (TRANSIENT + np.arange(RECORD))
+    s = float(m_ref.backlash)
+    acc = {}
+    ds = bifurcation(p, gear=2, rpm=[3000.0], sweep="independent", transient=TRANSIENT, periods=RECORD)
+    x_jg = ds["Xm2"].values[0] * s + float(m_ref.ste_mean + m_ref.ste_amplitude)  # back to G . q at the sections
+    acc["jaxgear"] = float(np.max(np.abs(x_jg - X_ref))) / s
+    tol_rtol = {}
+    for method in ("DOP853", "RK45"):
+        for rtol in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
+            y, _ = scipy_point(m_ref, method, rtol, t_eval)
+            err = float(np.max(np.abs(poincare_X(m_ref, y) - X_ref))) / s
+            if err < TOL:
+                tol_rtol[method] = (rtol, err)
+                break
+    acc.update({f"scipy_{k}": v[1] for k, v in tol_rtol.items()})
+    h_ref = T / steps_per_period(p, 2, 3000.0)
+    n_ref = steps_per_period(p, 2, 3000.0) * (TRANSIENT + RECORD)
+    states = numpy_model.rk4(np.asarray(twospeed.static_equilibrium(m_ref)), 0.0, h_ref, n_ref,
+                             steps_per_period(p, 2, 3000.0), *numpy_model.arrays(m_ref))
+    acc["numba_rk4"] = float(np.max(np.abs(poincare_X(m_ref, states[TRANSIENT - 1:TRANSIENT - 1 + RECORD]) - X_ref))) / s
+    out["accuracy_X"] = acc
+    out["scipy_rtol"] = {k: v[0] for k, v in tol_rtol.items()}
+    print("accuracy (max |X - X_ref| at the Poincare samples, 3000 rpm):", acc, "scipy rtol", out["scipy_rtol"],
+          flush=True)
+
+    rates = {}
+    # --- 1. jaxgear batched ------------------------------------------------------------
+    t0 = time.perf_counter()
+    bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD)
+    warm = time.perf_counter() - t0
+    rates["jaxgear"] = dict(seconds=warm, points_per_s=M / warm, rhs_per_s=4 * n_steps.sum() / warm,
+                            compile_s=first - warm)
+    # --- 4. hand-written scan ------------------------------------------------------------
+    from simulate_cost import scan_rk4
+
+    bare = jax.jit(scan_rk4, static_argnums=3)
+    t_scan, compile_scan = 0.0, 0.0
+    pick = np.linspace(0, M - 1, 8).astype(int)  # spread over the axis, like the scipy subset
+    for r, n in zip(rpm[pick], steps[pick]):
+        m = twospeed.assemble(p, 2, float(r))
+        y0 = twospeed.static_equilibrium(m)
+        h = m.mesh_period / int(n)
+        c0 = time.perf_counter()
+        bare(m, y0, h, int(n) * (TRANSIENT + RECORD)).block_until_ready()
+        c1 = time.perf_counter()
+        bare(m, y0, h, int(n) * (TRANSIENT + RECORD)).block_until_ready()
+        c2 = time.perf_counter()
+        t_scan += c2 - c1
+        compile_scan += (c1 - c0) - (c2 - c1)
+    rates["lax_scan_rk4 (1 core, per point)"] = dict(seconds=t_scan, points_per_s=8 / t_scan,
+                                                     rhs_per_s=4 * n_steps[pick].sum() / t_scan,
+                                                     compile_s=compile_scan / 8)
+    # --- 3. numba -------------------------------------------------------------------------
+    rhs_nb = numba.njit(cache=False)(numpy_model.rhs)
+    numpy_model_nb = dict(rhs=rhs_nb)
+
+    @numba.njit
+    def rk4_final(y, h, n, lin, ext, macc, G, k0, c, w, tvms, tvms_h, ste, ste_h, s, gate):
+        for i in range(n):
+            t = i * h
+            k1 = rhs_nb(t, y, lin, ext, macc, G, k0, c, w, tvms, tvms_h, ste, ste_h, s, gate)
+            k2 = rhs_nb(t + 0.5 * h, y + 0.5 * h * k1, lin, ext, macc, G, k0, c, w, tvms, tvms_h, ste, ste_h, s, gate)
+            k3 = rhs_nb(t + 0.5 * h, y + 0.5 * h * k2, lin, ext, macc, G, k0, c, w, tvms, tvms_h, ste, ste_h, s, gate)
+            k4 = rhs_nb(t + h, y + h * k3, lin, ext, macc, G, k0, c, w, tvms, tvms_h, ste, ste_h, s, gate)
+            y = y + h * (k1 + 2.0 * (k2 + k3) + k4) / 6.0
+        return y
+
+    @numba.njit(parallel=True)
+    def batch(Y0, H, Nn, W, lin, ext, macc, G, k0, c, tvms, tvms_h, ste, ste_h, s, gate):
+        out = np.empty_like(Y0)
+        for k in numba.prange(Y0.shape[0]):
+            out[k] = rk4_final(Y0[k].copy(), H[k], Nn[k], lin, ext, macc, G, k0, c, W[k], tvms, tvms_h, ste, ste_h,
+                               s, gate)
+        return out
+
+    models = [twospeed.assemble(p, 2, float(r)) for r in rpm]
+    arrs = [numpy_model.arrays(m) for m in models]
+    Y0 = np.stack([np.asarray(twospeed.static_equilibrium(m)) for m in models])
+    H = np.array([float(m.mesh_period) / int(n) for m, n in zip(models, steps)])
+    W = np.stack([a[6] for a in arrs])
+    shared = arrs[0]
+    common = (shared[0], shared[1], shared[2], shared[3], shared[4], shared[5], shared[7], shared[8], shared[9],
+              shared[10], shared[11], shared[12])
+    c0 = time.perf_counter()
+    rk4_final(Y0[0].copy(), H[0], 10, *arrs[0])
+    compile_nb = time.perf_counter() - c0
+    c0 = time.perf_counter()
+    for k in range(M):
+        rk4_final(Y0[k].copy(), H[k], int(n_steps[k]), *arrs[k])
+    serial = time.perf_counter() - c0
+    rates["numba serial"] = dict(seconds=serial, points_per_s=M / serial, rhs_per_s=4 * n_steps.sum() / serial,
+                                 compile_s=compile_nb)
+    c0 = time.perf_counter()
+    batch(Y0[:2], H[:2], np.array([10, 10]), W[:2], *common)
+    compile_par = time.perf_counter() - c0
+    c0 = time.perf_counter()
+    batch(Y0, H, n_steps.astype(np.int64), W, *common)
+    par = time.perf_counter() - c0
+    rates["numba prange"] = dict(seconds=par, points_per_s=M / par, rhs_per_s=4 * n_steps.sum() / par,
+                                 compile_s=compile_par)
+    del numpy_model_nb
+    # --- 2. scipy ---------------------------------------------------------------------------
+    for method, (rtol, _) in tol_rtol.items():
+        c0 = time.perf_counter()
+        nfev = 0
+        idx = np.linspace(0, M - 1, SCIPY_POINTS).astype(int)
+        for k in idx:
+            Tk = float(models[k].mesh_period)
+            _, nf = scipy_point(models[k], method, rtol, Tk * (TRANSIENT + np.arange(1, RECORD + 1)))
+            nfev += nf
+        dt = time.perf_counter() - c0
+        rates[f"scipy {method} (rtol {rtol:g})"] = dict(seconds=dt, points_per_s=SCIPY_POINTS / dt, rhs_per_s=nfev / dt,
+                                                        points=SCIPY_POINTS)
+    base = rates["jaxgear"]["points_per_s"]
+    for v in rates.values():
+        v["jaxgear_speedup"] = base / v["points_per_s"]
+    # Fig. 11 at the defaults: 1024 speeds x 2 directions
+    fig11 = sum(steps_per_period(p, 2, r) * (max(300, int(np.ceil(0.1 / mesh_period(p, 2, r)))) + 306)
+                for r in np.linspace(1000, 20000, 1024)) * 2
+    for v in rates.values():
+        v["fig11_hours_extrapolated"] = fig11 * 4 / v["rhs_per_s"] / 3600
+    out["rates"] = rates
+    out["fig11_rk4_steps"] = int(fig11)
+    print(f"{'method':<40} {'points/s':>10} {'RHS/s':>12} {'jaxgear x':>10} {'Fig. 11 (h)':>12}")
+    for k, v in rates.items():
+        print(f"{k:<40} {v['points_per_s']:10.3f} {v['rhs_per_s']:12.3g} {v['jaxgear_speedup']:10.2f} "
+              f"{v['fig11_hours_extrapolated']:12.3f}")
+    path = HERE / "results" / "compare.json"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(json.dumps(out, indent=2, default=float) + "\n")
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
