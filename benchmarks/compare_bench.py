@@ -28,7 +28,6 @@ from pathlib import Path
 
 import jaxgear  # noqa: F401  (before jax: x64, one device per core)
 import jax
-import jax.numpy as jnp
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -143,7 +142,6 @@ def main():
                                                      compile_s=compile_scan / 8)
     # --- 3. numba -------------------------------------------------------------------------
     rhs_nb = numba.njit(cache=False)(numpy_model.rhs)
-    numpy_model_nb = dict(rhs=rhs_nb)
 
     @numba.njit
     def rk4_final(y, h, n, lin, ext, macc, G, k0, c, w, tvms, tvms_h, ste, ste_h, s, gate):
@@ -189,7 +187,6 @@ def main():
     par = time.perf_counter() - c0
     rates["numba prange"] = dict(seconds=par, points_per_s=M / par, rhs_per_s=4 * n_steps.sum() / par,
                                  compile_s=compile_par)
-    del numpy_model_nb
     # --- 2. scipy ---------------------------------------------------------------------------
     for method, (rtol, _) in tol_rtol.items():
         c0 = time.perf_counter()

@@ -30,7 +30,7 @@ from jaxgear import objectives
 from jaxgear.optimise import optimise
 from jaxgear.params import Params
 from jaxgear.plot import optimisation_figure
-from jaxgear.sensitivity import sensitivity
+from jaxgear.sensitivity import _plain, sensitivity
 
 ROOT = Path(__file__).resolve().parents[1]
 GEAR, RPM = 2, np.linspace(16000.0, 18000.0, 5)
@@ -87,12 +87,6 @@ def main():
     path.write_text(json.dumps(_plain(out), indent=2))
     optimisation_figure(res, ROOT / "docs" / "figures" / "optimise_bearing.png", grid=(kb, J_grid))
     print(f"wrote {path} and docs/figures/optimise_bearing.png")
-
-
-def _plain(x):
-    from jaxgear.sensitivity import _plain as plain
-
-    return plain(x)
 
 
 if __name__ == "__main__":

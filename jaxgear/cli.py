@@ -292,7 +292,7 @@ def sensitivity_command(
     model: str = ModelOpt,
     gear: int = GearOpt,
     rpm: Optional[str] = typer.Option(None, "--rpm", help="Speeds averaged over: R or A:B:N (twospeed)."),
-    objective: str = typer.Option("rms_Xm2", "--objective", help="ppv_/rms_/rms_ac_ of Xm<gear>, Xm0; rms_acc[_axis[_body]]."),
+    objective: Optional[str] = typer.Option(None, "--objective", help="ppv_/rms_/rms_ac_ of Xm<gear>, Xm0; rms_acc[_axis[_body]] (default rms_Xm<gear>); gear_pair: ppv_X, rms_X (default), rms_ac_X."),
     only: Optional[str] = typer.Option(None, "--params", help="Comma-separated parameters (default: every continuous one)."),
     method: str = typer.Option("tangent", "--method", help="tangent (exact derivative) or ensemble (smoothed slope, for chaos)."),
     mode: str = typer.Option("auto", "--mode", help="auto | reverse | forward (tangent method)."),
@@ -315,8 +315,7 @@ def sensitivity_command(
     base = spec.params_cls.from_toml(config) if config is not None else spec.params_cls()
     p = _apply_sets(base, set_)
     names = [n.strip() for n in only.split(",") if n.strip()] if only else None
-    if model == "gear_pair" and objective == "rms_Xm2":
-        objective = "rms_X"
+    objective = objective or ("rms_X" if model == "gear_pair" else f"rms_Xm{gear}")
     res = sensitivity(p, gear=gear, rpm=_speeds(rpm) if rpm is not None else None, objective=objective,
                       parameters=names, method=method, mode=mode, check=not no_check, members=members, step=step,
                       transient=transient_periods, periods=periods, steps=steps, model=model)
@@ -340,7 +339,7 @@ def optimise_command(
     rpm: str = typer.Option(..., "--rpm", help="Speed band: A:B:N (or R)."),
     param: list[str] = typer.Option(["bearing_stiffness"], "--param", help="Parameter to tune (repeatable)."),
     bounds: list[str] = typer.Option(..., "--bounds", help="LO:HI per --param, in the same order (log space)."),
-    objective: str = typer.Option("rms_Xm2", "--objective", help="Objective to minimise (see jaxgear sensitivity)."),
+    objective: Optional[str] = typer.Option(None, "--objective", help="Objective to minimise (see jaxgear sensitivity; default rms_Xm<gear>)."),
     starts: int = typer.Option(1, "--starts", help="Scout J at the current value and N-1 log-spaced designs first; search from the best."),
     max_evaluations: int = typer.Option(30, "--max-evaluations", help="Evaluations in all (scouts included)."),
     config: Optional[Path] = ConfigOpt,
@@ -365,6 +364,7 @@ def optimise_command(
         grads = "  ".join(f"dJ/d{n} {g:.4g}" for n, g in (h["gradient"] or {}).items())
         typer.echo(f"  [{h['evaluation']:3d}] {h['phase']:<6}  {vals}  J {h['objective']:.8g}  {grads}")
 
+    objective = objective or f"rms_Xm{gear}"
     res = optimise(p, gear=gear, rpm=_speeds(rpm), objective=objective, parameters=tuple(param), bounds=box,
                    starts=starts, max_evaluations=max_evaluations, progress=show, transient=transient_periods,
                    periods=periods, steps=steps)
@@ -455,7 +455,6 @@ def _chunked_map(model, gear, rpm, param, values, config, sets, transient, perio
     from jaxgear.models import get_model
     from jaxgear.sweep import bifurcation as sweep
 
-    _check_image(None)
     spec = get_model(model)
     base = spec.params_cls.from_toml(config) if config is not None else spec.params_cls()
     p = _apply_sets(base, sets)

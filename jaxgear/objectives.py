@@ -110,6 +110,7 @@ class Band(NamedTuple):
     steps: np.ndarray  # (S,) steps per mesh period
     transient: np.ndarray  # (S,) mesh periods discarded
     record: np.ndarray  # (S,) mesh periods recorded
+    overrides: tuple = (None, None, None)  # the (steps, transient, periods) given; None = simulate's default
 
     @property
     def max_steps(self) -> int:
@@ -136,11 +137,11 @@ def make_band(params: Params, gear: int, rpm, *, transient: int | None = None, p
                    for r in rpm])
     rec = np.full(rpm.shape, record_periods(params, gear) if periods is None else int(periods))
     _check_counts(int(n.min()), 32 if steps is None else 1, int(tr.min()), int(rec.min()))
-    return Band(rpm, n, tr, rec)
+    return Band(rpm, n, tr, rec, (steps, transient, periods))
 
 
-def _speed_objective(gear, name, params, theta, x, max_steps, max_periods, key=None):
-    """(objective, finite) at one speed, as a function of the values `theta` of some parameters.
+def _speed_moments(gear, params, theta, x, max_steps, max_periods, key=None):
+    """(model, moments of [x_m, accelerations]) at one speed, as a function of the values `theta` of some parameters.
 
     With `key`, the start is the static equilibrium displaced by the ensemble perturbation of
     the sweeps (a few backlash widths along each mesh), for ensemble-averaged objectives.
@@ -151,11 +152,15 @@ def _speed_objective(gear, name, params, theta, x, max_steps, max_periods, key=N
         from jaxgear.models import get_model
 
         y0 = get_model("twospeed").perturb(m, y0, key)
-    mom = integrate.moments(twospeed.vector_field, observe_vibration, m, y0, 0.0, m.mesh_period, x["steps"],
-                            x["transient"], x["record"], max_steps=max_steps, max_periods=max_periods,
-                            bound=vibration_bound(m))
-    value = measure(name, gear, mom.maximum, mom.minimum, mom.mean, mom.mean_square, m.backlash)
-    return value, mom.finite
+    return m, integrate.moments(twospeed.vector_field, observe_vibration, m, y0, 0.0, m.mesh_period, x["steps"],
+                                x["transient"], x["record"], max_steps=max_steps, max_periods=max_periods,
+                                bound=vibration_bound(m))
+
+
+def _speed_objective(gear, name, params, theta, x, max_steps, max_periods, key=None):
+    """(objective, finite) at one speed (see `_speed_moments`)."""
+    m, mom = _speed_moments(gear, params, theta, x, max_steps, max_periods, key)
+    return measure(name, gear, mom.maximum, mom.minimum, mom.mean, mom.mean_square, m.backlash), mom.finite
 
 
 @eqx.filter_jit
@@ -170,10 +175,7 @@ def _values(gear, name, mode, max_steps, max_periods, params, theta, xs):
             v, ok = _speed_objective(gear, name, prm, th, x, max_steps, max_periods, x.get("key"))
             return v, ok, {}
         if mode == "moments":  # every measure at once: the mean squares of all observables (14,)
-            m_ = twospeed.assemble(with_values(prm, th), gear, x["rpm"])
-            mom = integrate.moments(twospeed.vector_field, observe_vibration, m_, twospeed.static_equilibrium(m_),
-                                    0.0, m_.mesh_period, x["steps"], x["transient"], x["record"],
-                                    max_steps=max_steps, max_periods=max_periods, bound=vibration_bound(m_))
+            _, mom = _speed_moments(gear, prm, th, x, max_steps, max_periods)
             return mom.mean_square, mom.finite, {}
         if mode == "value":
             v, ok = f(th)

@@ -110,23 +110,18 @@ def _plain(x):
     return x
 
 
-def regularity(params: Params, gear: int, band: objectives.Band, *, override_steps=None):
-    """Regime and maximal Lyapunov exponent (1/s) at each speed of `band`, with its own settings.
+def regularity(params: Params, gear: int, band: objectives.Band):
+    """Regime and maximal Lyapunov exponent (1/s) at each speed of `band`, with its settings.
 
-    Runs the sweep engine with the exponent; speeds that share settings share a batch.
+    One call of the sweep engine with the exponent over the whole band: its defaults per speed
+    are `simulate`'s, so passing the band's overrides reproduces the band's settings exactly.
     """
     from jaxgear.sweep import bifurcation
 
-    regimes = np.empty(len(band.rpm), dtype=object)
-    mle = np.empty(len(band.rpm))
-    keys = np.stack([band.steps, band.transient, band.record], axis=1)
-    for key in np.unique(keys, axis=0):
-        sel = np.all(keys == key, axis=1)
-        ds = bifurcation(params, gear=gear, rpm=band.rpm[sel], sweep="independent", steps=int(key[0]),
-                         transient=int(key[1]), periods=int(key[2]), lyapunov=True)
-        regimes[sel] = [str(r) for r in ds["regime"].values]
-        mle[sel] = ds["mle"].values
-    return list(regimes), mle
+    steps, transient, periods = band.overrides
+    ds = bifurcation(params, gear=gear, rpm=band.rpm, sweep="independent", steps=steps, transient=transient,
+                     periods=periods, lyapunov=True)
+    return [str(r) for r in ds["regime"].values], np.asarray(ds["mle"].values)
 
 
 def _zero_step(name: str, unit: str, params: Params, step: float) -> float:

@@ -35,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -187,10 +188,10 @@ def lock(y, m: ShiftModel):
 def chain_momentum(y, mode, m: ShiftModel):
     """p_psi = sum_k I_k rho_k qdot_k of the gear in use (kg m^2 rad/s); dp/dt = T_m - rho_v T_load."""
     qd = y[N_DOF:]
-    e = jax.tree_util.tree_map(lambda a, b: jnp.where(mode == 0, a, b), m.old.rho, m.new.rho)
+    rho = jnp.where(mode == 0, m.old.rho, m.new.rho)
     engaged_mass = jnp.where(mode == 0, m.old.mass, m.new.mass)
     mass = jnp.where(mode == 1, m.slip_mass, engaged_mass)
-    return jnp.sum(mass * e * qd)
+    return jnp.sum(mass * rho * qd)
 
 
 class _Carry(eqx.Module):
@@ -205,8 +206,6 @@ class _Carry(eqx.Module):
 
 def _run(m: ShiftModel, y0, n_samples: int, every: int, h):
     solver = solvers.RK4()
-    import diffrax
-
     terms = [diffrax.ODETerm(engaged_field), diffrax.ODETerm(slipping_field), diffrax.ODETerm(engaged_field)]
     z = m.teeth
 
@@ -257,8 +256,7 @@ def _output_torque(y, m: ShiftModel):
 def _observe(c: _Carry, t, m: ShiftModel):
     y, mode = c.y, c.mode
     qd = y[N_DOF:]
-    e_old = (m.old, m.teeth[0])
-    x_old, f_old = _mesh(y, e_old[0], e_old[1], m.teeth[2])
+    x_old, f_old = _mesh(y, m.old, m.teeth[0], m.teeth[2])
     x_new, f_new = _mesh(y, m.new, m.teeth[1], m.teeth[2])
     x = jnp.where(mode == 0, x_old, x_new)
     f = jnp.where(mode == 0, f_old, f_new)
@@ -426,8 +424,6 @@ def shift_dataset(res: ShiftResult, params: Params):
     """The transient as an xarray Dataset (time series; the shift's numbers and all parameters as attributes)."""
     import xarray as xr
 
-    from jaxgear.params import FIELD_INFO
-
     s = res.series
     units = dict(motor_speed="rad/s", sleeve_speed="rad/s", pinion_speed="rad/s", side_speed="rad/s",
                  wheel_speed="rad/s", cone_torque="N m", motor_torque="N m", output_torque="N m")
@@ -455,7 +451,6 @@ def shift_dataset(res: ShiftResult, params: Params):
         attrs[key + "_stage"], attrs[key + "_final"] = (float(v) for v in getattr(res, key))
     for name, value in params.to_dict().items():
         attrs["param_" + name] = value if not isinstance(value, (list, bool)) else str(value)
-    del FIELD_INFO
     return xr.Dataset(data, coords={"time": ("time", s["t"], {"units": "s"})}, attrs=attrs)
 
 

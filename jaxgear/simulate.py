@@ -193,12 +193,6 @@ def _solve(model, y0, t0, *, n_transient, n_record, n_steps, samples, solver, ad
 _solve_jit = eqx.filter_jit(_solve)
 
 
-def observe_mesh(t, y, model):
-    """Observable of the engine: relative mesh displacements x_mj (m) and their rates (m/s), j = (n, 0)."""
-    ms = twospeed.mesh_state(t, y[: twospeed.N_DOF], y[twospeed.N_DOF :], model)
-    return ms.x, ms.xdot
-
-
 def observe_vibration(t, y, m: twospeed.TwoSpeed):
     """Observable [x_mn, x_m0 (m), body accelerations (12, m/s^2)] and its rate (mesh rates; zeros for the rest)."""
     ms = twospeed.mesh_state(t, y[: twospeed.N_DOF], y[twospeed.N_DOF :], m)
