@@ -8,7 +8,7 @@ Baseline: the same continuation done the obvious way, a Python loop calling `jax
 point after point (each from its neighbour's final state), timed on a subset of the speeds and
 compared per integration step. Both use the same integrator, step and transients, so the ratio
 is the cost of the sweep machinery versus per-point dispatch. Writes
-benchmarks/results/latest.json (machine, versions, every figure). Nothing is asserted.
+benchmarks/results/fig11.json (machine, versions, every figure). Nothing is asserted.
 """
 
 import json
@@ -90,7 +90,7 @@ def main(n=1024):
                 date=time.strftime("%Y-%m-%d %H:%M"))
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
-    (out / "latest.json").write_text(json.dumps(dict(meta=meta, fig11_both_directions=dict(n_speeds=n, **rows)), indent=1))
+    (out / "fig11.json").write_text(json.dumps(dict(meta=meta, fig11_both_directions=dict(n_speeds=n, **rows)), indent=1))
     print(f"Fig. 11 sweep, {n} speeds x 2 directions: {sweep_s:.1f} s ({rows['sweep']['us_per_step']:.2f} us/step, "
           f"{steps / 1e6:.1f} M steps); compile + 4-speed warm-up {compile_s:.1f} s")
     print(f"Python loop of simulate: {rows['python_loop_of_simulate']['us_per_step']:.2f} us/step -> "

@@ -12,9 +12,12 @@ slow baselines finish; every method does exactly this work). Methods:
 
 Matched accuracy: at a regular point (3000 rpm) every method's Poincare samples of X_m2 over the
 record must lie within TOL of a scipy DOP853 rtol 1e-12 reference. Reported: points/s and RHS
-evaluations/s of each, ratios to jaxgear, the extrapolated time for the paper's Fig. 11 (1024
-speeds x 2 directions, default transient and record), compile times. Writes
-benchmarks/results/compare.json. Run: `make bench` (installs numba from benchmarks/requirements.txt).
+evaluations/s of each, ratios to jaxgear, the FLOP rate and its fraction of the machine's nominal
+peak (benchmarks/flops.py), the extrapolated time for the paper's Fig. 11 (1024 speeds x 2
+directions, default transient and record), compile times, jaxgear's sweep with the Lyapunov
+exponent against without, and the same sweep on one device (a child process: a process's device
+count is fixed when JAX starts) against all. Writes benchmarks/results/compare.json.
+Run: `make bench` (installs numba from benchmarks/requirements.txt).
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ from __future__ import annotations
 import json
 import os
 import platform
+import resource
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -39,6 +44,7 @@ from jaxgear.sweep import bifurcation
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 import numpy_model  # noqa: E402
+from flops import machine_peak, rk4_step_cost  # noqa: E402
 
 TRANSIENT, RECORD = 60, 34
 TOL = 1e-5  # max |X_m2 - X_ref| at the Poincare samples
@@ -68,6 +74,27 @@ def scipy_point(m, method, rtol, t_eval):
                     np.asarray(twospeed.static_equilibrium(m)), method=method, t_eval=t_eval, rtol=rtol,
                     atol=rtol * 1e-6)
     return sol.y.T, sol.nfev
+
+
+def jaxgear_only():
+    """The jaxgear sweep of this work alone (a child process with its own device count): JSON on stdout."""
+    p = Params()
+    rpm = np.linspace(1000.0, 20000.0, M)
+    t0 = time.perf_counter()
+    bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD)
+    warm = time.perf_counter() - t0
+    print(json.dumps(dict(seconds=warm, compile_s=first - warm, devices=len(jax.devices()))))
+
+
+def one_device_child():
+    """The same jaxgear sweep in a child process split into one device (the devices of a process are fixed)."""
+    env = dict(os.environ, JAXGEAR_DEVICES="1")
+    done = subprocess.run([sys.executable, __file__, "--jaxgear-only"], env=env, capture_output=True, text=True,
+                          check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def main():
@@ -119,14 +146,23 @@ def main():
     bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD)
     warm = time.perf_counter() - t0
     rates["jaxgear"] = dict(seconds=warm, points_per_s=M / warm, rhs_per_s=4 * n_steps.sum() / warm,
-                            compile_s=first - warm)
+                            compile_s=first - warm, devices=len(jax.devices()))
+    bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD, lyapunov=True)
+    t0 = time.perf_counter()
+    bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD, lyapunov=True)
+    lyap = time.perf_counter() - t0
+    out["lyapunov_over_state_only"] = lyap / warm
+    one = one_device_child()
+    rates["jaxgear, 1 device"] = dict(seconds=one["seconds"], points_per_s=M / one["seconds"],
+                                      rhs_per_s=4 * n_steps.sum() / one["seconds"], compile_s=one["compile_s"],
+                                      devices=1)
+    out["devices_speedup"] = one["seconds"] / warm
     # --- 4. hand-written scan ------------------------------------------------------------
     from simulate_cost import scan_rk4
 
     bare = jax.jit(scan_rk4, static_argnums=3)
     t_scan, compile_scan = 0.0, 0.0
-    pick = np.linspace(0, M - 1, 8).astype(int)  # spread over the axis, like the scipy subset
-    for r, n in zip(rpm[pick], steps[pick]):
+    for r, n in zip(rpm, steps):  # every point, one after another on one core, as a user's loop would
         m = twospeed.assemble(p, 2, float(r))
         y0 = twospeed.static_equilibrium(m)
         h = m.mesh_period / int(n)
@@ -136,10 +172,11 @@ def main():
         bare(m, y0, h, int(n) * (TRANSIENT + RECORD)).block_until_ready()
         c2 = time.perf_counter()
         t_scan += c2 - c1
-        compile_scan += (c1 - c0) - (c2 - c1)
-    rates["lax_scan_rk4 (1 core, per point)"] = dict(seconds=t_scan, points_per_s=8 / t_scan,
-                                                     rhs_per_s=4 * n_steps[pick].sum() / t_scan,
-                                                     compile_s=compile_scan / 8)
+        compile_scan += max(0.0, (c1 - c0) - (c2 - c1))
+    rates["lax.scan RK4 by hand, 1 core"] = dict(seconds=t_scan, points_per_s=M / t_scan,
+                                                 rhs_per_s=4 * n_steps.sum() / t_scan,
+                                                 compile_s=compile_scan / len(np.unique(steps)), devices=1)
+    out["sweep_1_device_over_scan"] = rates["jaxgear, 1 device"]["seconds"] / t_scan
     # --- 3. numba -------------------------------------------------------------------------
     rhs_nb = numba.njit(cache=False)(numpy_model.rhs)
 
@@ -199,6 +236,13 @@ def main():
         dt = time.perf_counter() - c0
         rates[f"scipy {method} (rtol {rtol:g})"] = dict(seconds=dt, points_per_s=SCIPY_POINTS / dt, rhs_per_s=nfev / dt,
                                                         points=SCIPY_POINTS)
+    cost = rk4_step_cost()
+    peak = machine_peak()
+    for k, v in rates.items():
+        v["gflops"] = v["rhs_per_s"] * (cost["rk4_step_flops"] / 4 if "scipy" not in k else cost["rhs_flops"]) / 1e9
+        v["fraction_of_peak"] = v["gflops"] / peak["peak_gflops"]
+    out["flops"], out["peak"] = cost, peak
+    out["peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     base = rates["jaxgear"]["points_per_s"]
     for v in rates.values():
         v["jaxgear_speedup"] = base / v["points_per_s"]
@@ -209,10 +253,14 @@ def main():
         v["fig11_hours_extrapolated"] = fig11 * 4 / v["rhs_per_s"] / 3600
     out["rates"] = rates
     out["fig11_rk4_steps"] = int(fig11)
-    print(f"{'method':<40} {'points/s':>10} {'RHS/s':>12} {'jaxgear x':>10} {'Fig. 11 (h)':>12}")
+    print(f"{'method':<40} {'points/s':>10} {'RHS/s':>12} {'GFLOP/s':>8} {'% peak':>7} {'jaxgear x':>10} "
+          f"{'Fig. 11 (h)':>12}")
     for k, v in rates.items():
-        print(f"{k:<40} {v['points_per_s']:10.3f} {v['rhs_per_s']:12.3g} {v['jaxgear_speedup']:10.2f} "
-              f"{v['fig11_hours_extrapolated']:12.3f}")
+        print(f"{k:<40} {v['points_per_s']:10.3f} {v['rhs_per_s']:12.3g} {v['gflops']:8.2f} "
+              f"{100 * v['fraction_of_peak']:7.2f} {v['jaxgear_speedup']:10.2f} {v['fig11_hours_extrapolated']:12.3f}")
+    print(f"2 devices / 1 device: {out['devices_speedup']:.2f}x; sweep on 1 device / hand scan: "
+          f"{out['sweep_1_device_over_scan']:.2f}; Lyapunov / state only: {out['lyapunov_over_state_only']:.2f}; "
+          f"peak RSS {out['peak_rss_gb']:.2f} GB")
     path = HERE / "results" / "compare.json"
     path.parent.mkdir(exist_ok=True)
     path.write_text(json.dumps(out, indent=2, default=float) + "\n")
@@ -220,4 +268,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    jaxgear_only() if "--jaxgear-only" in sys.argv else main()

@@ -39,42 +39,38 @@ def run_chunked(run: Callable[[np.ndarray], xr.Dataset], axis: str, values: np.n
 
     `points_per_unit` is the number of points one value of the axis stands for (for the rate and ETA).
     """
-    from jaxgear import io
+    from jaxgear import devices, io
 
     if chunk < 1:
         raise ParameterError(f"--chunk {chunk} is not allowed: must be >= 1 values of the chunked axis")
     out = Path(out)
     store = out.with_name(out.name + ".parts")
-    manifest = store / "manifest.json"
-    key = _digest(dict(settings, axis=axis, values=np.asarray(values).tolist(), chunk=chunk))
-    if store.exists():
-        if not resume:
-            raise ParameterError(f"{store} holds an interrupted run: add --resume to continue it, or delete it")
-        try:
-            stored = json.loads(manifest.read_text())["key"]
-        except (OSError, ValueError, KeyError):
-            raise ParameterError(f"{store} has no readable manifest: delete it to start again") from None
-        if stored != key:
-            raise ParameterError(f"{store} was made with other settings: delete it or choose another --out")
-    else:
-        store.mkdir(parents=True)
-        manifest.write_text(json.dumps(dict(key=key, settings=settings), default=str))
     starts = list(range(0, len(values), chunk))
-    say = progress or (lambda text: print(text, file=sys.stderr, flush=True))
-    done_points, t0 = 0, time.perf_counter()
-    total = len(values) * points_per_unit
-    for n, i in enumerate(starts):
-        part = store / f"part_{n:05d}.nc"
-        if part.exists():
-            say(f"[chunk {n + 1}/{len(starts)}] already stored")
-            continue
+    key = _digest(dict(settings, axis=axis, values=np.asarray(values).tolist(), chunk=chunk))
+    leader = devices.is_leader()
+    refused = None
+    if leader:  # process 0 owns the store; in a distributed run the others learn what to run from it
+        try:
+            _open_store(store, key, settings, resume)
+        except ParameterError as e:
+            refused = e
+    stored = [leader and refused is None and (store / f"part_{n:05d}.nc").exists() for n in range(len(starts))]
+    plan = devices.agree(np.array([refused is not None] + stored))
+    if plan[0]:
+        raise refused or ParameterError(f"process 0 refused the run of {out} (its error says why)")
+    todo = [n for n in range(len(starts)) if not plan[1 + n]]
+    say = progress or (lambda text: print(text, file=sys.stderr, flush=True)) if leader else (lambda text: None)
+    bar = Progress(total=len(values) * points_per_unit, say=say, label=out.name)
+    bar.skip(sum(len(values[starts[n]:starts[n] + chunk]) for n in range(len(starts)) if n not in todo)
+             * points_per_unit)
+    for n in todo:
+        i = starts[n]
         ds = run(values[i:i + chunk])
-        io.write_netcdf(ds, part)
-        done_points += len(values[i:i + chunk]) * points_per_unit
-        remaining = total - sum(len(values[j:j + chunk]) for j in starts[: n + 1]) * points_per_unit
-        rate = done_points / (time.perf_counter() - t0)
-        say(f"[chunk {n + 1}/{len(starts)}] {total - remaining}/{total} points, {rate:.1f} points/s, "
-            f"ETA {remaining / rate:.0f} s")
+        io.write_netcdf(ds, store / f"part_{n:05d}.nc")
+        bar.advance(len(values[i:i + chunk]) * points_per_unit, f"chunk {n + 1}/{len(starts)}")
+    bar.finish()
+    if not leader:
+        return None
     parts = []
     for n in range(len(starts)):
         with xr.open_dataset(store / f"part_{n:05d}.nc", engine="scipy") as ds:
@@ -88,3 +84,57 @@ def run_chunked(run: Callable[[np.ndarray], xr.Dataset], axis: str, values: np.n
     io.write_netcdf(merged, out)
     shutil.rmtree(store)
     return merged
+
+
+def _open_store(store: Path, key: str, settings: dict, resume: bool) -> None:
+    """Create the store, or check that the one there belongs to this run (refusing otherwise)."""
+    manifest = store / "manifest.json"
+    if store.exists():
+        if not resume:
+            raise ParameterError(f"{store} holds an interrupted run: add --resume to continue it, or delete it")
+        try:
+            stored = json.loads(manifest.read_text())["key"]
+        except (OSError, ValueError, KeyError):
+            raise ParameterError(f"{store} has no readable manifest: delete it to start again") from None
+        if stored != key:
+            raise ParameterError(f"{store} was made with other settings: delete it or choose another --out")
+    else:
+        store.mkdir(parents=True)
+        manifest.write_text(json.dumps(dict(key=key, settings=settings), default=str))
+
+
+class Progress:
+    """A progress bar on stderr: points done of all, rate, ETA; one line per update (a log stays readable).
+
+    The rate counts only the points computed by this process since it started (not those
+    found already stored), so the ETA of a resumed run is honest from its first chunk.
+    """
+
+    def __init__(self, total: int, say: Callable[[str], None], label: str = "", width: int = 30):
+        self.total, self.say, self.label, self.width = int(total), say, label, width
+        self.done = self.computed = 0
+        self.t0 = time.perf_counter()
+
+    def skip(self, points: int) -> None:
+        if points:
+            self.done += int(points)
+            self._show(f"{points} points already stored")
+
+    def advance(self, points: int, what: str = "") -> None:
+        self.done += int(points)
+        self.computed += int(points)
+        self._show(what)
+
+    def finish(self) -> None:
+        elapsed = time.perf_counter() - self.t0
+        self.say(f"{self.label}: {self.done}/{self.total} points, {self.computed} computed in {elapsed:.1f} s")
+
+    def _show(self, what: str) -> None:
+        filled = int(self.width * self.done / max(1, self.total))
+        elapsed = time.perf_counter() - self.t0
+        rate = self.computed / elapsed if elapsed > 0 and self.computed else float("nan")
+        left = self.total - self.done
+        eta = f"{left / rate:.0f} s" if rate == rate and rate > 0 else "?"
+        self.say(f"{self.label} [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} points "
+                 f"({100 * self.done / max(1, self.total):.1f} %), {rate:.1f} points/s, ETA {eta}"
+                 + (f"  {what}" if what else ""))

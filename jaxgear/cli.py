@@ -7,6 +7,7 @@ line on stderr and a non-zero exit, never a traceback.
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Optional
@@ -25,6 +26,25 @@ app = typer.Typer(
 )
 
 EXIT_USAGE, EXIT_FAILED = 2, 3
+
+
+@app.callback()
+def setup(
+    devices: Optional[int] = typer.Option(None, "--devices", help="XLA devices this host is split into (default: one per core; a GPU is used when present)."),
+    distributed: bool = typer.Option(False, "--distributed", help="Join a multi-process run (jax.distributed): from the cluster's environment, or from the three options below."),
+    coordinator: Optional[str] = typer.Option(None, "--coordinator", help="Distributed: host:port of process 0."),
+    num_processes: Optional[int] = typer.Option(None, "--num-processes", help="Distributed: how many processes."),
+    process_id: Optional[int] = typer.Option(None, "--process-id", help="Distributed: this process's index, 0 .. N-1."),
+):
+    """Placement of the work, before any command computes (see docs/performance.md)."""
+    from jaxgear import devices as placement
+
+    if devices is not None:
+        placement.configure(devices)
+    if distributed or coordinator is not None or num_processes is not None or process_id is not None:
+        placement.initialize(coordinator, num_processes, process_id)
+        if not placement.is_leader():  # process 0 reports and writes the files; the others compute
+            sys.stdout = open(os.devnull, "w")
 
 
 def load_params(config: Optional[Path], sets: list[str]) -> Params:
@@ -263,21 +283,19 @@ def chaos_map(
     out: Path = OutOpt,
     plot: Optional[Path] = typer.Option(None, "--plot", help="Colour map of the exponent, chaotic region outlined."),
     strict: bool = StrictOpt,
-    chunk: Optional[int] = typer.Option(None, "--chunk", help="Run N values of the parameter at a time, storing each chunk (progress, --resume)."),
-    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted --chunk run from its stored chunks."),
+    chunk: Optional[int] = typer.Option(None, "--chunk", help="Values of the parameter per stored chunk (default: rows of about 4096 points)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted map from its stored chunks (<out>.parts/)."),
 ):
-    """Map of the maximal Lyapunov exponent over (parameter x speed): mle over (NAME, rpm)."""
-    import xarray as xr
+    """Map of the maximal Lyapunov exponent over (parameter x speed): mle over (NAME, rpm).
 
-    if chunk is None and not resume:
-        bifurcation(model=model, gear=gear, rpm=rpm, sweep="independent", param=param, values=values,
-                    config=config, set_=set_, transient_periods=transient_periods, periods=periods, steps=steps,
-                    chunks=None, overlap=8, members=1, out=out, plot=None, strict=False, lyapunov=True)
-        with xr.open_dataset(out, engine="scipy") as ds:
-            ds.load()
-    else:
-        ds = _chunked_map(model, gear, rpm, param, values, config, set_, transient_periods, periods, steps, out,
-                          chunk or 1, resume)
+    The map runs in chunks of whole rows of the parameter axis (about 4096 points each unless
+    --chunk says), each stored as it finishes, with a progress bar; --resume continues a killed run.
+    """
+    _check_image(plot)
+    ds = _chunked_map(model, gear, rpm, param, values, config, set_, transient_periods, periods, steps, out,
+                      chunk, resume)
+    if ds is None:  # a distributed run's other processes: process 0 holds and writes the map
+        return
     _plot("chaos_map_figure", ds, plot)
     if strict and ds.attrs["n_failed"]:
         raise typer.Exit(EXIT_FAILED)
@@ -443,11 +461,16 @@ def accelerations_command(
 
 def _plot(figure: str, data, plot) -> None:
     """Draw `data` with `jaxgear.plot.<figure>` into `plot`, if a path was given."""
-    if plot is not None:
+    from jaxgear import devices
+
+    if plot is not None and devices.is_leader():
         from jaxgear import plot as figures
 
         getattr(figures, figure)(data, plot)
         typer.echo(f"wrote {plot}")
+
+
+CHUNK_POINTS = 4096  # a map's default chunk: whole parameter rows holding about this many points
 
 
 def _chunked_map(model, gear, rpm, param, values, config, sets, transient, periods, steps, out, chunk, resume):
@@ -467,8 +490,12 @@ def _chunked_map(model, gear, rpm, param, values, config, sets, transient, perio
 
     settings = dict(model=model, gear=gear, rpm=None if speeds is None else speeds.tolist(), param=param,
                     transient=transient, periods=periods, steps=steps, params=p.to_dict())
-    ds = run_chunked(run, param, axis_values, 1 if speeds is None else len(speeds), chunk, out, settings,
-                     resume=resume)
+    per_row = 1 if speeds is None else len(speeds)
+    if chunk is None:
+        chunk = max(1, math.ceil(CHUNK_POINTS / per_row))
+    ds = run_chunked(run, param, axis_values, per_row, chunk, out, settings, resume=resume)
+    if ds is None:
+        return None
     typer.echo(f"{ds.attrs['n_points']} points in {ds.attrs['chunks']} chunks, {ds.attrs['elapsed_s']:.1f} s of "
                f"sweeping; {ds.attrs['n_failed']} failed; wrote {out}")
     return ds

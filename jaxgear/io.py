@@ -86,8 +86,15 @@ def _attr(value):
 
 
 def write_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
-    """Write atomically (a temporary file, then rename), so an interrupted write never leaves half a file."""
+    """Write atomically (a temporary file, then rename), so an interrupted write never leaves half a file.
+
+    In a distributed run only process 0 writes (every process holds the same results).
+    """
+    from jaxgear import devices
+
     path = Path(path)
+    if not devices.is_leader():
+        return path
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
     ds.to_netcdf(tmp, engine="scipy")

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxgear import integrate
+from jaxgear import devices, integrate
 from jaxgear.simulate import (_check_counts, observe_vibration, record_periods, steps_per_period,
                               transient_periods, vibration_bound)
 from jaxgear.models import twospeed
@@ -165,8 +165,6 @@ def _speed_objective(gear, name, params, theta, x, max_steps, max_periods, key=N
 
 @eqx.filter_jit
 def _values(gear, name, mode, max_steps, max_periods, params, theta, xs):
-    from jaxgear.sweep import _over_devices
-
     def one(prm_theta, x):
         prm, th = prm_theta
         f = lambda t: _speed_objective(gear, name, prm, t, x, max_steps, max_periods)  # noqa: E731
@@ -192,7 +190,7 @@ def _values(gear, name, mode, max_steps, max_periods, params, theta, xs):
     def block(prm_theta, xs_block):
         return jax.lax.map(lambda x: one(prm_theta, x), xs_block)
 
-    return _over_devices(block, (params, theta), xs)
+    return devices.over_devices(block, (params, theta), xs)
 
 
 def band_values(params: Params, gear: int, band: Band, name: str, theta: dict | None = None, *,
@@ -204,8 +202,6 @@ def band_values(params: Params, gear: int, band: Band, name: str, theta: dict | 
     'forward' (jax.jvp, one tangent per parameter). One compiled call for the band; the
     speeds are split over the host's devices and mapped sequentially on each.
     """
-    from jaxgear.sweep import _balance
-
     if mode not in ("value", "reverse", "forward", "lanes", "moments"):
         raise ValueError(f"mode = {mode!r}: choose 'value', 'reverse', 'forward' or 'lanes'")
     gear = twospeed.check_gear(gear)
@@ -228,11 +224,12 @@ def band_values(params: Params, gear: int, band: Band, name: str, theta: dict | 
         theta = {n: jnp.zeros(()) for n in theta}
     n_units = len(units["rpm"])
     cost = units["steps"] * (units["transient"] + units["record"])
-    order = _balance(n_units, cost)
+    order = devices.balance(n_units, cost)
     idx = np.where(order < 0, 0, order)
     xs = {k: jnp.asarray(a[idx]) for k, a in units.items()}
     arrays = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=jnp.float64), params)
-    v, ok, g = _values(gear, name, mode, band.max_steps, band.max_periods, arrays, theta, xs)
+    v, ok, g = devices.fetch(_values(gear, name, mode, band.max_steps, band.max_periods,
+                                     *devices.host_inputs((arrays, theta, xs))))
     keep = order >= 0
     back = np.empty(n_units, dtype=int)
     back[order[keep]] = np.nonzero(keep)[0]

@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
-from jaxgear import classify, integrate
+from jaxgear import classify, devices, integrate
 from jaxgear.models import ModelSpec, get_model, twospeed
 from jaxgear.params import ParameterError
 
@@ -87,46 +87,11 @@ def _point(spec: ModelSpec, gear, param, n_record, samples, params, x, y_start, 
     return out, rec.final_state, rec.final_time * rate, rec.finite
 
 
-def _devices_for(n: int) -> int:
-    """How many of the host's devices a leading axis of n units is split over."""
-    return max(1, min(len(jax.devices()), n))
-
-
-def _over_devices(fn, params, xs):
-    """fn(params, xs_block) over the leading axis of xs, split across the host's devices with shard_map.
-
-    The caller makes the leading axis a multiple of `_devices_for(n)` and balances it (host-side):
-    the program then holds no collective, so a device that finishes early never waits on
-    the other (XLA's CPU collectives abort after 40 s of waiting).
-    """
-    n = jax.tree_util.tree_leaves(xs)[0].shape[0]
-    n_dev = _devices_for(n)
-    if n_dev == 1:
-        return fn(params, xs)
-    if n % n_dev:
-        raise ValueError(f"{n} units do not split evenly over {n_dev} devices")
-    mesh = jax.sharding.Mesh(np.array(jax.devices()[:n_dev]), ("d",))
-    P = jax.sharding.PartitionSpec
-    return jax.shard_map(fn, mesh=mesh, in_specs=(P(), P("d")), out_specs=P("d"), check_vma=False)(params, xs)
-
-
-def _balance(n_units: int, cost: np.ndarray | None = None) -> np.ndarray:
-    """Order (with padding, -1) of n_units for `_over_devices`: equal counts per device, costs dealt round-robin.
-
-    Returns indices into the units, length a multiple of the device count; device d gets a
-    contiguous block of it.
-    """
-    n_dev = _devices_for(n_units)
-    order = np.arange(n_units) if cost is None else np.argsort(-np.asarray(cost), kind="stable")
-    pad = (-n_units) % n_dev
-    order = np.concatenate([order, np.full(pad, -1)])
-    return np.concatenate([order[d::n_dev] for d in range(n_dev)])
-
-
 @eqx.filter_jit
-def _independent(spec_name, gear, param, n_record, samples, lyapunov, params, xs, steps, transient, keys=None):
-    """xs leaves (batches, B); steps, transient (batches,): batches split over devices, lax.map over a
-    device's batches, vmap within one batch (whose members share their loop bounds)."""
+def _independent(spec_name, gear, param, n_record, samples, lyapunov, params, parts):
+    """parts: one (xs, steps, transient, keys) per batch width, xs leaves (batches, B); steps,
+    transient (batches,). Each part's batches are split over devices, lax.map over a device's
+    batches, vmap within one batch (whose members share their loop bounds)."""
     spec = get_model(spec_name)
 
     def batch(prm, item):
@@ -134,6 +99,7 @@ def _independent(spec_name, gear, param, n_record, samples, lyapunov, params, xs
 
         def one(x1, k1):
             zero = jnp.zeros_like(spec.initial_state(spec.assemble(prm, gear, x1["rpm"])))
+            k1 = None if k1 is None else jax.random.wrap_key_data(k1)
             return _point(spec, gear, param, n_record, samples, prm, x1, zero, 0.0, True, n, tr, k1, lyapunov)[0]
 
         return jax.vmap(one)(x, key)
@@ -141,7 +107,7 @@ def _independent(spec_name, gear, param, n_record, samples, lyapunov, params, xs
     def block(prm, items):
         return jax.lax.map(lambda item: batch(prm, item), items)
 
-    return _over_devices(block, params, (xs, steps, transient, keys))
+    return tuple(devices.over_devices(block, params, part) for part in parts)
 
 
 @eqx.filter_jit
@@ -178,7 +144,7 @@ def _continuation(spec_name, gear, param, n_record, samples, lyapunov, params, x
     def block(prm, items):
         return jax.lax.map(lambda item: chain(prm, item), items)
 
-    return _over_devices(block, params, (xs, steps, transient))
+    return devices.over_devices(block, params, (xs, steps, transient))
 
 
 @dataclasses.dataclass
@@ -323,54 +289,82 @@ def _make_grid(spec, params, gear, rpm, values, param, transient, steps, samples
     return _Grid(rpm=rpm, values=values, steps=b(s), transient_fresh=b(tf), transient_continued=b(tc))
 
 
+# Cost per point of a vmapped batch relative to one point alone, on XLA's CPU backend (this RHS,
+# measured with benchmarks/batch_width.py): below 16 lanes a batch is slower than its points alone.
+LANE_COST = {16: 0.70, 32: 0.53, 64: 0.44, 128: 0.42, 256: 0.42}
+
+
+def _layout(order, steps, cost, batch_size, n_dev):
+    """Batches of equal step counts: (B, wide batches of B lanes, single points), cheapest of the B tried.
+
+    For each width B (powers of two from 16 up to `batch_size`) a group of equal step counts fills
+    wide batches, a remainder of at least half a batch is padded into one more, and the rest run
+    one point at a time; wide batches are then dissolved into single points until they split
+    evenly over the devices. The width with the least estimated cost (LANE_COST) wins.
+    """
+    groups = [order[steps[order] == n] for n in np.unique(steps[order])[::-1]]
+    best = (float(cost.sum()), 1, [], [g[s : s + 1] for g in groups for s in range(g.size)])
+    B = 16
+    while B <= batch_size:
+        wide, single = [], []
+        for group in groups:
+            cut = group.size - group.size % B if group.size % B < B // 2 else group.size
+            wide += [group[s : s + B] for s in range(0, cut, B)]
+            single += [group[s : s + 1] for s in range(cut, group.size)]
+        while len(wide) % n_dev:  # a batch of padding alone on a device costs more than its lanes singly
+            smallest = wide.pop(min(range(len(wide)), key=lambda i: wide[i].size))
+            single += [smallest[s : s + 1] for s in range(smallest.size)]
+        total = sum(B * LANE_COST.get(B, 0.42) * cost[w].max() for w in wide) + sum(cost[s[0]] for s in single)
+        if total < best[0]:
+            best = (total, B, wide, single)
+        B *= 2
+    return best[1:]
+
+
 def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed, batch_size, lyapunov):
-    """Group points by steps per period into batches of equal loop bounds; one compiled lax.map over batches."""
+    """Group points by steps per period into batches of equal loop bounds; one compiled program.
+
+    Batches are wide (`_layout`) or one point; each width is dealt over the devices by cost.
+    """
     n_v, n_r = grid.shape
     iv, ir = np.meshgrid(np.arange(n_v), np.arange(n_r), indexing="ij")
     iv, ir = np.repeat(iv.ravel(), K), np.repeat(ir.ravel(), K)
     member = np.tile(np.arange(K), n_v * n_r)
     steps, transient = grid.steps[iv, ir], grid.transient_fresh[iv, ir]
     order = np.lexsort((-transient, -steps))  # by steps per period, then transient: similar batches
-    # Batch width: XLA's CPU backend runs this RHS slower per point at small vmap widths than one
-    # point alone, and every batch is padded to the same width, so batches are as wide as the
-    # typical group of equal step counts allows (a power of two, at most `batch_size`), else 1.
-    # With several devices, batches stay one point wide: vmapped batches inside the sharded
-    # program were seen to hang XLA's CPU runtime (idle, no error) from 32 lanes up, and the
-    # devices already give the parallelism.
-    sizes = np.unique(steps, return_counts=True)[1]
-    typical = int(np.median(sizes))
-    B = int(2 ** np.floor(np.log2(max(1, min(batch_size, typical)))))
-    if _devices_for(order.size) > 1:
-        B = 1
-    batches, b_steps, b_trans = [], [], []
-    for n in np.unique(steps[order])[::-1]:
-        group = order[steps[order] == n]
-        for start in range(0, group.size, B):
-            idx = group[start : start + B]
-            batches.append(np.concatenate([idx, np.full(B - idx.size, -1)]))  # -1: padding
-            b_steps.append(n)
-            b_trans.append(transient[idx].max())  # the longest transient of the batch, for all of it
-    batches = np.stack(batches)
-    b_steps, b_trans = np.asarray(b_steps), np.asarray(b_trans)
-    deal = _balance(len(batches), b_steps * (b_trans + n_record) * (batches >= 0).sum(axis=1))
-    batches = np.where(deal[:, None] < 0, -1, batches[np.maximum(deal, 0)])
-    b_steps, b_trans = b_steps[np.maximum(deal, 0)], b_trans[np.maximum(deal, 0)]
-    fill = batches.max(axis=1, keepdims=True)
-    fill = np.where(fill < 0, order[0], fill)  # an all-padding batch computes a real point, discarded
-    safe = np.where(batches < 0, fill, batches)
-    xs = grid.leaves(iv[safe], ir[safe])
-    keys = None
-    if K > 1:
-        keys = jax.random.split(jax.random.key(seed), safe.size).reshape(safe.shape)
-    out = _as_dict(_independent(spec.name, gear, param, n_record, samples, lyapunov, params, xs,
-                                jnp.asarray(b_steps), jnp.asarray(b_trans), keys))
+    cost = steps * (transient + n_record)
+    B, wide, single = _layout(order, steps, cost, int(batch_size), devices.count())
+    parts, layouts = [], []
+    for width, members in ((B, wide), (1, single)):
+        if not members:
+            continue
+        batches = np.stack([np.concatenate([m, np.full(width - m.size, -1)]) for m in members])  # -1: padding
+        real = np.where(batches < 0, batches.max(axis=1, keepdims=True), batches)
+        b_steps, b_trans = steps[real[:, 0]], transient[real].max(axis=1)  # the longest transient, for all
+        deal = devices.balance(len(batches), b_steps * (b_trans + n_record) * (batches >= 0).sum(axis=1))
+        batches = np.where(deal[:, None] < 0, -1, batches[np.maximum(deal, 0)])
+        b_steps, b_trans = b_steps[np.maximum(deal, 0)], b_trans[np.maximum(deal, 0)]
+        fill = batches.max(axis=1, keepdims=True)
+        fill = np.where(fill < 0, order[0], fill)  # an all-padding batch computes a real point, discarded
+        safe = np.where(batches < 0, fill, batches)
+        keys = None
+        if K > 1:
+            # one key per point (not per slot), so the random starts do not depend on the layout
+            point_id = jnp.asarray(safe.ravel())
+            keys = jax.random.key_data(jax.vmap(lambda i: jax.random.fold_in(jax.random.key(seed), i))(point_id))
+            keys = keys.reshape(safe.shape + keys.shape[1:])  # raw key data: a host value, the same on every process
+        parts.append((grid.leaves(iv[safe], ir[safe]), jnp.asarray(b_steps), jnp.asarray(b_trans), keys))
+        layouts.append(batches)
+    outs = devices.fetch(_independent(spec.name, gear, param, n_record, samples, lyapunov, params,
+                                      devices.host_inputs(tuple(parts))))
     res = {}
-    valid = batches >= 0
-    for name, a in out.items():
-        dst = np.zeros((1, n_v, n_r, K) + a.shape[2:], dtype=a.dtype)
+    for batches, out in zip(layouts, outs):
+        valid = batches >= 0
         p = batches[valid]
-        dst[0, iv[p], ir[p], member[p]] = a[valid]
-        res[name] = dst
+        for name, a in _as_dict(out).items():
+            if name not in res:
+                res[name] = np.zeros((1, n_v, n_r, K) + a.shape[2:], dtype=a.dtype)
+            res[name][0, iv[p], ir[p], member[p]] = a[valid]
     return res
 
 
@@ -393,7 +387,7 @@ def _run_chains(spec, params, gear, param, grid, n_record, samples, directions, 
             keeps.append(np.concatenate([np.zeros(lead.size, bool), np.ones(core.size, bool)]))
             dirs.append(d)
     L = max(r.size for r in rows)
-    deal = _balance(len(rows))  # chains of equal length: equal counts per device balance the work
+    deal = devices.balance(len(rows))  # chains of equal length: equal counts per device balance the work
     rows = [rows[i] if i >= 0 else rows[0] for i in deal]
     keeps = [keeps[i] if i >= 0 else np.zeros_like(keeps[0]) for i in deal]
     dirs = [dirs[i] if i >= 0 else dirs[0] for i in deal]
@@ -411,8 +405,8 @@ def _run_chains(spec, params, gear, param, grid, n_record, samples, directions, 
     steps = grid.steps[iv[..., 0], ir[..., 0]]
     transient = grid.transient_continued[iv[..., 0], ir[..., 0]].copy()
     transient[:, 0] = grid.transient_fresh[iv[:, 0, 0], ir[:, 0, 0]]
-    out = _as_dict(_continuation(spec.name, gear, param, n_record, samples, lyapunov, params, xs,
-                                 jnp.asarray(steps), jnp.asarray(transient)))
+    out = _as_dict(devices.fetch(_continuation(spec.name, gear, param, n_record, samples, lyapunov, params,
+                                               *devices.host_inputs((xs, jnp.asarray(steps), jnp.asarray(transient))))))
     res = {}
     sel = np.nonzero(keep)
     d_idx = np.asarray(dirs)[sel[0]]

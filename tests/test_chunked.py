@@ -55,3 +55,19 @@ def test_a_store_with_other_settings_is_refused(tmp_path, capsys):
     assert main([*ARGS, "--out", str(out), "--resume"]) == 2
     assert "other settings" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_progress_bar_counts_points_rate_and_eta():
+    from jaxgear.chunked import Progress
+
+    lines = []
+    bar = Progress(total=100, say=lines.append, label="map.nc", width=10)
+    bar.skip(20)  # found stored: counted as done, not in the rate
+    bar.advance(30, "chunk 2/4")
+    bar.finish()
+    assert "20/100 points (20.0 %)" in lines[0] and "ETA ?" in lines[0]
+    assert "[#####.....] 50/100 points (50.0 %)" in lines[1] and "points/s" in lines[1] and "chunk 2/4" in lines[1]
+    eta = float(lines[1].split("ETA ")[1].split(" s")[0])
+    rate = float(lines[1].split("%), ")[1].split(" points/s")[0])
+    assert abs(eta - 50 / rate) <= 1 + 0.01 * eta  # the 50 points left at the measured rate
+    assert lines[2].startswith("map.nc: 50/100 points, 30 computed in")

@@ -1,0 +1,94 @@
+"""Placement: sharded equals unsharded, and two processes (jax.distributed on localhost) equal one.
+
+Each run is its own `jaxgear` process, so that the device count and the distributed runtime
+are chosen before JAX starts, exactly as a user's command line does.
+"""
+
+import os
+import socket
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import xarray as xr
+
+SWEEP = ["bifurcation", "--gear", "2", "--rpm", "2000:3500:6", "--sweep", "both", "--lyapunov",
+         "--transient-periods", "30", "--periods", "20"]
+INDEPENDENT = ["bifurcation", "--gear", "2", "--rpm", "2000:9000:40", "--lyapunov",
+               "--transient-periods", "30", "--periods", "20"]
+MAP = ["map", "--gear", "2", "--rpm", "2000:3500:3", "--param", "bearing_stiffness", "--values", "1e7:1e9:4:log",
+       "--transient-periods", "30", "--periods", "20", "--chunk", "2"]
+FIELDS = ("Xm2", "Xm2_dot", "Xm0", "ppv_Xm2", "rms_Xm0", "mle")
+
+
+def _jaxgear(*args):
+    cmd = [sys.executable, "-m", "jaxgear.cli", *args]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, JAX_PLATFORMS="cpu"))
+
+
+def _finish(proc, timeout=300):
+    out, err = proc.communicate(timeout=timeout)
+    assert proc.returncode == 0, err[-2000:]
+    return out
+
+
+def _load(path):
+    with xr.open_dataset(path, engine="scipy") as ds:
+        return ds.load()
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def _distributed(args, out, n=2):
+    port = _free_port()
+    procs = [_jaxgear("--devices", "1", "--coordinator", f"localhost:{port}", "--num-processes", str(n),
+                      "--process-id", str(i), *args, "--out", str(out)) for i in range(n)]
+    outs = [_finish(p) for p in procs]
+    assert "wrote" in outs[0] and "wrote" not in outs[1]  # process 0 reports and writes, the others compute
+    return _load(out)
+
+
+def _single(args, out, devices):
+    _finish(_jaxgear("--devices", str(devices), *args, "--out", str(out)))
+    return _load(out)
+
+
+@pytest.mark.parametrize("args", [SWEEP, INDEPENDENT, MAP], ids=["continuation", "independent", "chunked-map"])
+def test_two_processes_equal_one_process(tmp_path, args):
+    """2 processes x 1 device compute exactly what 1 process x 2 devices does (the same layout)."""
+    two = _distributed(args, tmp_path / "two.nc")
+    one = _single(args, tmp_path / "one.nc", 2)
+    assert two.attrs["n_points"] == one.attrs["n_points"] > 0
+    for name in FIELDS:
+        np.testing.assert_array_equal(two[name].values, one[name].values, err_msg=name)
+    assert (two["regime"].values == one["regime"].values).all()
+
+
+@pytest.mark.parametrize("args", [SWEEP, INDEPENDENT], ids=["continuation", "independent"])
+def test_sharded_equals_unsharded(tmp_path, args):
+    """2 devices against 1: other batch layouts, the same numbers to 1e-12 where the motion is regular."""
+    two = _single(args, tmp_path / "two.nc", 2)
+    one = _single(args, tmp_path / "one.nc", 1)
+    regular = np.asarray(one["mle"].values < 0) & np.asarray(two["mle"].values < 0)
+    assert regular.sum() >= 6
+    for name in FIELDS:
+        a, b = two[name].values, one[name].values
+        mask = regular if a.ndim == regular.ndim else regular[..., None]
+        mask = np.broadcast_to(mask, a.shape)
+        scale = max(1.0, float(np.nanmax(np.abs(b[mask]))))
+        assert np.nanmax(np.abs(a[mask] - b[mask])) <= 1e-12 * scale, name
+
+
+def test_placement_mistakes_are_one_line_errors():
+    for args, word in ((["--devices", "0", "params"], "--devices"),
+                       (["--coordinator", "localhost:1", "params"], "go together"),
+                       (["--coordinator", "localhost:1", "--num-processes", "2", "--process-id", "5", "params"],
+                        "--process-id")):
+        proc = subprocess.run([sys.executable, "-m", "jaxgear.cli", *args], capture_output=True, text=True)
+        assert proc.returncode == 2 and word in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
