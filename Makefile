@@ -22,12 +22,17 @@ run: venv
 	$(BIN)/jaxgear bifurcation --gear 2 --rpm 1000:20000:200 --sweep both --lyapunov --out results/gear2_bifurcation.nc --plot results/gear2_bifurcation.png
 	$(BIN)/jaxgear simulate --gear 2 --rpm 4246 --out results/gear2_4246rpm.nc --plot results/gear2_4246rpm.png
 
-# Speed: the paper's Fig. 11 at 1024 speeds, both directions (benchmarks/results/latest.json).
+# Speed: jaxgear against scipy / numba / a bare scan on the same work, the vmap-width profile, one
+# simulate against a bare scan, the paper's Fig. 11 at 1024 speeds both ways, gradients; then the
+# table of targets and benchmarks/results/latest.json (about 15 minutes on 2 cores).
 bench: venv
 	$(BIN)/python -m pip install --quiet -r benchmarks/requirements.txt
 	$(BIN)/python benchmarks/compare_bench.py
+	$(BIN)/python benchmarks/batch_width.py
+	$(BIN)/python benchmarks/simulate_cost.py
 	$(BIN)/python benchmarks/bifurcation_bench.py 1024
 	$(BIN)/python benchmarks/gradient_bench.py
+	$(BIN)/python benchmarks/summary.py
 
 # The validation page (docs/validation.md): each figure's script runs if its result is missing
 # (about 30 minutes from nothing on 2 cores: Figs. 16 and 17 are 10 minutes each), then the page.

@@ -1,7 +1,10 @@
 """Cost of one default simulation: compile time, run time, and diffrax's overhead over a bare scan.
 
 Baseline in the same process: a hand-written `lax.scan` RK4 of the same vector field with the same
-step and the same number of steps (no saving). Prints a table and writes
+step and the same number of steps (no saving). Two ratios: jaxgear's diffrax stepping alone
+(`integrate.advance`, what the transient runs) over the scan, and the whole `simulate` (which
+also evaluates the observables at every step of the record for PPV/RMS, keeps a series and
+Poincare samples) over the scan. Prints a table and writes
 benchmarks/results/simulate_cost.json. Ratios only; nothing here is asserted.
 
     .venv/bin/python benchmarks/simulate_cost.py
@@ -16,6 +19,7 @@ import jaxgear as jg  # first: it sets up one XLA device per core before JAX sta
 import jax
 import jax.numpy as jnp
 
+from jaxgear import integrate
 from jaxgear.models import twospeed
 
 POINTS = [(2, 4246.0), (1, 10000.0)]
@@ -56,14 +60,20 @@ def main():
         bare = jax.jit(scan_rk4, static_argnums=3)
         bare_first, _ = timed(lambda: bare(model, y0, h, n_steps))
         bare_run, y_bare = timed(lambda: bare(model, y0, h, n_steps))
+        # the diffrax stepping alone (jaxgear's engine without the record's observables): same steps
+        stepper = jax.jit(lambda y, hh, n: integrate.advance(twospeed.vector_field, model, y, 0.0, hh, n))
+        timed(lambda: stepper(y0, h, n_steps))
+        step_run, _ = timed(lambda: stepper(y0, h, n_steps))
         row = dict(gear=gear, rpm=rpm, steps=n_steps, compile_s=first - run, run_s=run,
                    us_per_step=1e6 * run / n_steps, rhs_evals_per_s=4 * n_steps / run,
-                   scan_run_s=bare_run, scan_compile_s=bare_first - bare_run, diffrax_over_scan=run / bare_run,
+                   scan_run_s=bare_run, scan_compile_s=bare_first - bare_run, simulate_over_scan=run / bare_run,
+                   diffrax_stepping_s=step_run, diffrax_over_scan=step_run / bare_run,
                    final_state_diff=float(jnp.max(jnp.abs(y_bare - s.final_y))))
         rows.append(row)
         print(f"gear {gear} {rpm:.0f} rpm: {n_steps} RK4 steps, compile {row['compile_s']:.2f} s, run {run:.2f} s "
               f"({row['us_per_step']:.2f} us/step, {row['rhs_evals_per_s']:.3g} RHS/s); bare scan {bare_run:.2f} s "
-              f"-> diffrax/scan = {row['diffrax_over_scan']:.2f}; |y_diffrax - y_scan| = {row['final_state_diff']:.1e}")
+              f"-> simulate/scan = {row['simulate_over_scan']:.2f}, diffrax stepping/scan = "
+              f"{row['diffrax_over_scan']:.2f}; |y_diffrax - y_scan| = {row['final_state_diff']:.1e}")
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
     meta = dict(machine=platform.machine(), processor=platform.processor(), jax=jax.__version__,

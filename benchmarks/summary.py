@@ -42,8 +42,10 @@ def targets(compare, fig11, cost):
         rows.append(("compile, batched sweep (s)", r["jaxgear"]["compile_s"], "< 10"))
     if cost:
         for row in cost["rows"]:
-            rows.append((f"simulate / hand-written scan, gear {row['gear']} at {row['rpm']:.0f} rpm (time)",
+            rows.append((f"diffrax stepping / hand-written scan, gear {row['gear']}, {row['rpm']:.0f} rpm",
                          row["diffrax_over_scan"], "<= 1.25"))
+            rows.append((f"whole simulate / hand-written scan, gear {row['gear']}, {row['rpm']:.0f} rpm",
+                         row["simulate_over_scan"], "<= 1.25"))
     if fig11:
         f = fig11["fig11_both_directions"]
         rows.append(("Lyapunov / state-only, continuation sweep (time)", f["lyapunov_over_state_only"]["ratio"], "<= 2"))

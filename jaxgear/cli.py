@@ -342,7 +342,7 @@ def sensitivity_command(
     typer.echo(f"{objective} {where} = {res.value:.12g}  [{res.method}; regimes: "
                f"{', '.join(sorted(set(res.regimes)))}]")
     typer.echo(res.table(top))
-    if out is not None:
+    if out is not None and _leader():
         res.to_json(out)
         typer.echo(f"wrote {out}")
     for w in res.warnings:
@@ -386,7 +386,8 @@ def optimise_command(
     res = optimise(p, gear=gear, rpm=_speeds(rpm), objective=objective, parameters=tuple(param), bounds=box,
                    starts=starts, max_evaluations=max_evaluations, progress=show, transient=transient_periods,
                    periods=periods, steps=steps)
-    res.to_json(out)
+    if _leader():
+        res.to_json(out)
     before = "  ".join(f"{n} {v:.6g}" for n, v in res.initial["values"].items())
     after = "  ".join(f"{n} {v:.6g}" for n, v in res.final["values"].items())
     typer.echo(f"{objective}: {res.initial['objective']:.8g} ({before}) -> {res.final['objective']:.8g} ({after}); "
@@ -459,11 +460,16 @@ def accelerations_command(
     _plot("accelerations_figure", ds, plot)
 
 
-def _plot(figure: str, data, plot) -> None:
-    """Draw `data` with `jaxgear.plot.<figure>` into `plot`, if a path was given."""
+def _leader() -> bool:
+    """Process 0 writes the files of a distributed run (every process holds the same results)."""
     from jaxgear import devices
 
-    if plot is not None and devices.is_leader():
+    return devices.is_leader()
+
+
+def _plot(figure: str, data, plot) -> None:
+    """Draw `data` with `jaxgear.plot.<figure>` into `plot`, if a path was given."""
+    if plot is not None and _leader():
         from jaxgear import plot as figures
 
         getattr(figures, figure)(data, plot)

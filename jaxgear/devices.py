@@ -2,13 +2,14 @@
 
 XLA's CPU backend runs one computation on about one core, so the host is split into one CPU
 device per core (`configure`; `--devices N`, `JAXGEAR_DEVICES=N`), and a sweep deals its
-independent units (batches of points, continuation chains) over the devices with `shard_map`
-(`over_devices`). A GPU, when JAX finds one, is simply the device.
+independent units (batches of points, continuation chains) over the devices (`map_blocks`:
+one call of the jitted program per device, concurrently). A GPU, when JAX finds one, is
+simply the device.
 
 Beyond one host, JAX's own distributed runtime joins several processes (`initialize`, a thin
-call of `jax.distributed.initialize`): `jax.devices()` then lists every process's devices, the
-same `shard_map` spans all of them, each process computes the units on its own devices, and
-`fetch` gathers the result onto every process (a barrier of the coordination service, then
+call of `jax.distributed.initialize`): `jax.devices()` then lists every process's devices,
+each process computes the units dealt to its own devices, and `map_blocks` gathers the
+results onto every process (a barrier of the coordination service, then
 `multihost_utils.process_allgather` over gloo on CPU). The sweep program holds no collective,
 so a process that finishes early waits only at that barrier, whose timeout is a day, not
 inside XLA, whose CPU collectives give up after seconds.
@@ -22,13 +23,14 @@ from __future__ import annotations
 
 import itertools
 import os
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import numpy as np
 
 from jaxgear.params import ParameterError
 
-__all__ = ["configure", "initialize", "count", "count_for", "over_devices", "balance", "fetch", "agree", "is_leader"]
+__all__ = ["configure", "initialize", "count", "count_for", "map_blocks", "balance", "agree", "is_leader"]
 
 _BARRIER_TIMEOUT_MS = 24 * 3600 * 1000
 _barriers = itertools.count()
@@ -117,55 +119,70 @@ def count_for(n: int) -> int:
     return max(1, min(count(), n))
 
 
-def over_devices(fn, shared, xs):
-    """fn(shared, xs_block) over the leading axis of xs, split across devices with shard_map.
+def map_blocks(fn, shared, xs, *, n_dev: int | None = None):
+    """fn(shared, xs_block) on each device's contiguous block of the leading axis of xs; NumPy results, whole.
 
-    The caller makes the leading axis a multiple of `count_for(n)` and balances it (`balance`):
-    the program then holds no collective, so a device that finishes early never waits on
-    another. Call inside jit; the result is a global array (`fetch` brings it to the host).
+    `fn` is jitted and pure; every leaf of xs has a leading axis that is a multiple of n_dev
+    (default `count_for` of the shortest) and the caller has balanced it (`balance`), so no
+    device waits on another. Each device's block is put on that device and fn is called once
+    per device, each from its own thread, so the devices run (and compile) concurrently: on
+    XLA's CPU backend this scales better than one shard_map program (benchmarks/README.md).
+    In a distributed run every device of every process takes a block (devices ordered by
+    process), each process computes its own, and the blocks are gathered onto every process
+    (a barrier of the coordination service, then `multihost_utils.process_allgather`); the
+    per-device program is the same as in one process, so the numbers are too, bit for bit.
     """
-    n = jax.tree_util.tree_leaves(xs)[0].shape[0]
-    n_dev = count_for(n)
+    leaves = jax.tree_util.tree_leaves(xs)
+    multi = jax.process_count() > 1
+    n_dev = count() if multi else (n_dev or count_for(min(a.shape[0] for a in leaves)))
     if n_dev == 1:
-        return fn(shared, xs)
-    if n % n_dev:
-        raise ValueError(f"{n} units do not split evenly over {n_dev} devices")
-    mesh = jax.sharding.Mesh(np.array(jax.devices()[:n_dev]), ("d",))
-    P = jax.sharding.PartitionSpec
-    return jax.shard_map(fn, mesh=mesh, in_specs=(P(), P("d")), out_specs=P("d"), check_vma=False)(shared, xs)
+        return jax.tree_util.tree_map(np.asarray, fn(shared, xs))
+    for a in leaves:
+        if a.shape[0] % n_dev:
+            raise ValueError(f"{a.shape[0]} units do not split evenly over {n_dev} devices")
+    order = sorted(jax.devices(), key=lambda d: (d.process_index, d.id))[:n_dev]
+    mine = [d for d in range(n_dev) if order[d].process_index == jax.process_index()]
 
+    def run(d):
+        block = jax.tree_util.tree_map(lambda a: a[d * (a.shape[0] // n_dev): (d + 1) * (a.shape[0] // n_dev)], xs)
+        out = fn(jax.device_put(shared, order[d]), jax.device_put(block, order[d]))
+        return jax.tree_util.tree_map(np.asarray, out)
 
-def balance(n_units: int, cost: np.ndarray | None = None) -> np.ndarray:
-    """Order (with padding, -1) of n_units for `over_devices`: equal counts per device, costs dealt round-robin.
-
-    Returns indices into the units, length a multiple of the device count; device d gets a
-    contiguous block of it.
-    """
-    n_dev = count_for(n_units)
-    order = np.arange(n_units) if cost is None else np.argsort(-np.asarray(cost), kind="stable")
-    pad = (-n_units) % n_dev
-    order = np.concatenate([order, np.full(pad, -1)])
-    return np.concatenate([order[d::n_dev] for d in range(n_dev)])
-
-
-def host_inputs(tree):
-    """Inputs of a program that spans processes must be host values (the same on every process)."""
-    if jax.process_count() == 1:
-        return tree
-    return jax.tree_util.tree_map(lambda a: np.asarray(a) if isinstance(a, jax.Array) else a, tree)
-
-
-def fetch(tree):
-    """The results of an `over_devices` program as NumPy arrays, whole, on every process."""
-    leaves = jax.tree_util.tree_leaves(tree)
-    if all(getattr(a, "is_fully_addressable", True) for a in leaves):
-        return jax.tree_util.tree_map(np.asarray, tree)
+    with ThreadPoolExecutor(len(mine)) as pool:
+        outs = list(pool.map(run, mine))
+    local = jax.tree_util.tree_map(lambda *a: np.concatenate(a, axis=0), *outs)
+    if not multi:
+        return local
     from jax._src import distributed
     from jax.experimental import multihost_utils
 
-    jax.block_until_ready(tree)
-    distributed.global_state.client.wait_at_barrier(f"jaxgear_fetch_{next(_barriers)}", _BARRIER_TIMEOUT_MS)
-    return jax.tree_util.tree_map(np.asarray, multihost_utils.process_allgather(tree, tiled=True))
+    distributed.global_state.client.wait_at_barrier(f"jaxgear_gather_{next(_barriers)}", _BARRIER_TIMEOUT_MS)
+    return jax.tree_util.tree_map(np.asarray, multihost_utils.process_allgather(local, tiled=True))
+
+
+def balance(n_units: int, cost: np.ndarray | None = None, load: np.ndarray | None = None,
+            n_dev: int | None = None):
+    """Order (with padding, -1) of n_units for `map_blocks`, so that the devices finish together.
+
+    Longest job first onto the least loaded device (LPT, within 4/3 of the best makespan), then
+    each device's list padded with -1 to the longest list: device d gets the d-th contiguous
+    block of the returned indices. `load` (per device, from units dealt before in the same
+    program) is taken into account; with it, returns (order, new load). Ties go to the lower
+    device, so the layout depends only on the costs and the device count (`n_dev`, default
+    `count_for(n_units)`).
+    """
+    n_dev = n_dev or count_for(n_units)
+    cost = np.ones(n_units) if cost is None else np.asarray(cost, dtype=float)
+    start = np.zeros(n_dev) if load is None else np.asarray(load, dtype=float)[:n_dev].copy()
+    work = start.copy()
+    lists = [[] for _ in range(n_dev)]
+    for i in np.argsort(-cost, kind="stable"):
+        d = int(np.argmin(work))
+        lists[d].append(int(i))
+        work[d] += cost[i]
+    width = max(len(b) for b in lists)
+    order = np.concatenate([np.array(b + [-1] * (width - len(b)), dtype=int) for b in lists])
+    return order if load is None else (order, work)
 
 
 def agree(values):

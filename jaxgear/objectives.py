@@ -190,7 +190,7 @@ def _values(gear, name, mode, max_steps, max_periods, params, theta, xs):
     def block(prm_theta, xs_block):
         return jax.lax.map(lambda x: one(prm_theta, x), xs_block)
 
-    return devices.over_devices(block, (params, theta), xs)
+    return block((params, theta), xs)
 
 
 def band_values(params: Params, gear: int, band: Band, name: str, theta: dict | None = None, *,
@@ -213,8 +213,8 @@ def band_values(params: Params, gear: int, band: Band, name: str, theta: dict | 
     S = len(band.rpm)
     units = dict(rpm=band.rpm, steps=band.steps, transient=band.transient, record=band.record)
     if mode == "lanes":
-        # One unit per (speed, lane), mapped one at a time: XLA's CPU runtime hangs on vmapped
-        # batches inside a sharded program (docs/sweeps.md), and vmap gains little at these widths.
+        # One unit per (speed, lane), mapped one at a time: a search has a few lanes (scouts, an
+        # ensemble's members), and vmap below 16 lanes is slower per point than one point alone.
         L = len(next(iter(theta.values()))) if theta else 1
         units = {k: np.repeat(a, L) for k, a in units.items()}
         for n, a in theta.items():
@@ -228,8 +228,8 @@ def band_values(params: Params, gear: int, band: Band, name: str, theta: dict | 
     idx = np.where(order < 0, 0, order)
     xs = {k: jnp.asarray(a[idx]) for k, a in units.items()}
     arrays = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=jnp.float64), params)
-    v, ok, g = devices.fetch(_values(gear, name, mode, band.max_steps, band.max_periods,
-                                     *devices.host_inputs((arrays, theta, xs))))
+    statics = (gear, name, mode, band.max_steps, band.max_periods)
+    v, ok, g = devices.map_blocks(lambda shared, u: _values(*statics, *shared, u), (arrays, theta), xs)
     keep = order >= 0
     back = np.empty(n_units, dtype=int)
     back[order[keep]] = np.nonzero(keep)[0]

@@ -89,9 +89,9 @@ def _point(spec: ModelSpec, gear, param, n_record, samples, params, x, y_start, 
 
 @eqx.filter_jit
 def _independent(spec_name, gear, param, n_record, samples, lyapunov, params, parts):
-    """parts: one (xs, steps, transient, keys) per batch width, xs leaves (batches, B); steps,
-    transient (batches,). Each part's batches are split over devices, lax.map over a device's
-    batches, vmap within one batch (whose members share their loop bounds)."""
+    """One device's share. parts: one (xs, steps, transient, keys) per batch width, xs leaves
+    (batches, B); steps, transient (batches,): lax.map over the batches, vmap within one batch
+    (whose members share their loop bounds)."""
     spec = get_model(spec_name)
 
     def batch(prm, item):
@@ -107,16 +107,16 @@ def _independent(spec_name, gear, param, n_record, samples, lyapunov, params, pa
     def block(prm, items):
         return jax.lax.map(lambda item: batch(prm, item), items)
 
-    return tuple(devices.over_devices(block, params, part) for part in parts)
+    return tuple(block(params, part) for part in parts)
 
 
 @eqx.filter_jit
 def _continuation(spec_name, gear, param, n_record, samples, lyapunov, params, xs, steps, transient):
-    """Chains of continuation: xs leaves (chains, L, lanes); steps, transient (chains, L).
+    """One device's chains of continuation: xs leaves (chains, L, lanes); steps, transient (chains, L).
 
-    Chains are split over devices and run one after another on each (each chain has its own
-    loop bounds); a chain is a lax.scan along the sweep axis, with the lanes of one position
-    (the other axis: same speed, hence the same steps and transient) vmapped.
+    The chains run one after another (each chain has its own loop bounds); a chain is a
+    lax.scan along the sweep axis, with the lanes of one position (the other axis: same speed,
+    hence the same steps and transient) vmapped.
     """
     spec = get_model(spec_name)
 
@@ -144,7 +144,7 @@ def _continuation(spec_name, gear, param, n_record, samples, lyapunov, params, x
     def block(prm, items):
         return jax.lax.map(lambda item: chain(prm, item), items)
 
-    return devices.over_devices(block, params, (xs, steps, transient))
+    return block(params, (xs, steps, transient))
 
 
 @dataclasses.dataclass
@@ -187,7 +187,7 @@ def bifurcation(
     overlap: int = 8,
     members: int = 8,
     seed: int = 0,
-    batch_size: int = 64,
+    batch_size: int = 128,
     attractor_tolerance: float = 0.1,
     lyapunov: bool = False,
 ) -> xr.Dataset:
@@ -291,7 +291,7 @@ def _make_grid(spec, params, gear, rpm, values, param, transient, steps, samples
 
 # Cost per point of a vmapped batch relative to one point alone, on XLA's CPU backend (this RHS,
 # measured with benchmarks/batch_width.py): below 16 lanes a batch is slower than its points alone.
-LANE_COST = {16: 0.70, 32: 0.53, 64: 0.44, 128: 0.42, 256: 0.42}
+LANE_COST = {1: 1.0, 16: 0.59, 32: 0.41, 64: 0.36, 128: 0.33, 256: 0.31}
 
 
 def _layout(order, steps, cost, batch_size, n_dev):
@@ -314,7 +314,7 @@ def _layout(order, steps, cost, batch_size, n_dev):
         while len(wide) % n_dev:  # a batch of padding alone on a device costs more than its lanes singly
             smallest = wide.pop(min(range(len(wide)), key=lambda i: wide[i].size))
             single += [smallest[s : s + 1] for s in range(smallest.size)]
-        total = sum(B * LANE_COST.get(B, 0.42) * cost[w].max() for w in wide) + sum(cost[s[0]] for s in single)
+        total = sum(B * LANE_COST.get(B, 0.31) * cost[w].max() for w in wide) + sum(cost[s[0]] for s in single)
         if total < best[0]:
             best = (total, B, wide, single)
         B *= 2
@@ -335,17 +335,23 @@ def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed
     cost = steps * (transient + n_record)
     B, wide, single = _layout(order, steps, cost, int(batch_size), devices.count())
     parts, layouts = [], []
+    n_dev = devices.count_for(len(wide) + len(single))
+    load = np.zeros(n_dev)
     for width, members in ((B, wide), (1, single)):
         if not members:
             continue
         batches = np.stack([np.concatenate([m, np.full(width - m.size, -1)]) for m in members])  # -1: padding
         real = np.where(batches < 0, batches.max(axis=1, keepdims=True), batches)
         b_steps, b_trans = steps[real[:, 0]], transient[real].max(axis=1)  # the longest transient, for all
-        deal = devices.balance(len(batches), b_steps * (b_trans + n_record) * (batches >= 0).sum(axis=1))
-        batches = np.where(deal[:, None] < 0, -1, batches[np.maximum(deal, 0)])
-        b_steps, b_trans = b_steps[np.maximum(deal, 0)], b_trans[np.maximum(deal, 0)]
+        b_cost = width * LANE_COST.get(width, 1.0) * b_steps * (b_trans + n_record)
+        deal, load = devices.balance(len(batches), b_cost, load, n_dev=n_dev)
+        pad = deal < 0
+        batches = np.where(pad[:, None], -1, batches[np.maximum(deal, 0)])
+        # a padding batch computes the cheapest point of the sweep with no transient, discarded
+        b_steps = np.where(pad, steps.min(), b_steps[np.maximum(deal, 0)])
+        b_trans = np.where(pad, 0, b_trans[np.maximum(deal, 0)])
         fill = batches.max(axis=1, keepdims=True)
-        fill = np.where(fill < 0, order[0], fill)  # an all-padding batch computes a real point, discarded
+        fill = np.where(fill < 0, order[-1], fill)
         safe = np.where(batches < 0, fill, batches)
         keys = None
         if K > 1:
@@ -355,8 +361,8 @@ def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed
             keys = keys.reshape(safe.shape + keys.shape[1:])  # raw key data: a host value, the same on every process
         parts.append((grid.leaves(iv[safe], ir[safe]), jnp.asarray(b_steps), jnp.asarray(b_trans), keys))
         layouts.append(batches)
-    outs = devices.fetch(_independent(spec.name, gear, param, n_record, samples, lyapunov, params,
-                                      devices.host_inputs(tuple(parts))))
+    statics = (spec.name, gear, param, n_record, samples, lyapunov)
+    outs = devices.map_blocks(lambda prm, ps: _independent(*statics, prm, ps), params, tuple(parts), n_dev=n_dev)
     res = {}
     for batches, out in zip(layouts, outs):
         valid = batches >= 0
@@ -405,8 +411,9 @@ def _run_chains(spec, params, gear, param, grid, n_record, samples, directions, 
     steps = grid.steps[iv[..., 0], ir[..., 0]]
     transient = grid.transient_continued[iv[..., 0], ir[..., 0]].copy()
     transient[:, 0] = grid.transient_fresh[iv[:, 0, 0], ir[:, 0, 0]]
-    out = _as_dict(devices.fetch(_continuation(spec.name, gear, param, n_record, samples, lyapunov, params,
-                                               *devices.host_inputs((xs, jnp.asarray(steps), jnp.asarray(transient))))))
+    statics = (spec.name, gear, param, n_record, samples, lyapunov)
+    out = _as_dict(devices.map_blocks(lambda prm, u: _continuation(*statics, prm, *u), params,
+                                      (xs, jnp.asarray(steps), jnp.asarray(transient)), n_dev=devices.count_for(len(rows))))
     res = {}
     sel = np.nonzero(keep)
     d_idx = np.asarray(dirs)[sel[0]]

@@ -4,6 +4,7 @@ Each run is its own `jaxgear` process, so that the device count and the distribu
 are chosen before JAX starts, exactly as a user's command line does.
 """
 
+import json
 import os
 import socket
 import subprocess
@@ -19,6 +20,8 @@ INDEPENDENT = ["bifurcation", "--gear", "2", "--rpm", "2000:9000:40", "--lyapuno
                "--transient-periods", "30", "--periods", "20"]
 MAP = ["map", "--gear", "2", "--rpm", "2000:3500:3", "--param", "bearing_stiffness", "--values", "1e7:1e9:4:log",
        "--transient-periods", "30", "--periods", "20", "--chunk", "2"]
+SENSITIVITY = ["sensitivity", "--gear", "2", "--rpm", "2000:3000:4", "--params", "bearing_stiffness,mesh_damping_ratio",
+               "--transient-periods", "30", "--periods", "20"]
 FIELDS = ("Xm2", "Xm2_dot", "Xm0", "ppv_Xm2", "rms_Xm0", "mle")
 
 
@@ -35,6 +38,8 @@ def _finish(proc, timeout=300):
 
 
 def _load(path):
+    if str(path).endswith(".json"):
+        return json.loads(open(path).read())
     with xr.open_dataset(path, engine="scipy") as ds:
         return ds.load()
 
@@ -92,3 +97,10 @@ def test_placement_mistakes_are_one_line_errors():
                         "--process-id")):
         proc = subprocess.run([sys.executable, "-m", "jaxgear.cli", *args], capture_output=True, text=True)
         assert proc.returncode == 2 and word in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_gradient_band_across_two_processes_equals_one_process(tmp_path):
+    two = _distributed(SENSITIVITY, tmp_path / "two.json")
+    one = _single(SENSITIVITY, tmp_path / "one.json", 2)
+    assert set(two["parameters"]) == {"bearing_stiffness", "mesh_damping_ratio"}
+    assert two["value"] == one["value"] and two["parameters"] == one["parameters"]
