@@ -10,7 +10,8 @@ slow baselines finish; every method does exactly this work). Methods:
 3. numba: a compiled fixed-step RK4 of the same NumPy vector field, serial and `prange` on all cores;
 4. a hand-written `lax.scan` RK4 of jaxgear's own vector field (diffrax's overhead).
 
-Matched accuracy: at a regular point (3000 rpm) every method's Poincare samples of X_m2 over the
+Timings are the best of COMPARE_REPEATS (3) warm runs for every method but scipy (one run of a
+few points: it is ~100x slower). Matched accuracy: at a regular point (3000 rpm) every method's Poincare samples of X_m2 over the
 record must lie within TOL of a scipy DOP853 rtol 1e-12 reference. Reported: points/s and RHS
 evaluations/s of each, ratios to jaxgear, the FLOP rate and its fraction of the machine's nominal
 peak (benchmarks/flops.py), the extrapolated time for the paper's Fig. 11 (1024 speeds x 2
@@ -76,6 +77,19 @@ def scipy_point(m, method, rtol, t_eval):
     return sol.y.T, sol.nfev
 
 
+REPEATS = int(os.environ.get("COMPARE_REPEATS", 3))
+
+
+def best_of(fn, repeats=REPEATS):
+    """The least wall time of `repeats` warm runs: the machine is shared, and noise only ever adds time."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
 def jaxgear_only():
     """The jaxgear sweep of this work alone (a child process with its own device count): JSON on stdout."""
     p = Params()
@@ -83,9 +97,7 @@ def jaxgear_only():
     t0 = time.perf_counter()
     bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD)
     first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD)
-    warm = time.perf_counter() - t0
+    warm = best_of(lambda: bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD))
     print(json.dumps(dict(seconds=warm, compile_s=first - warm, devices=len(jax.devices()))))
 
 
@@ -142,15 +154,12 @@ def main():
     t0 = time.perf_counter()
     bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD)
     first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD)
-    warm = time.perf_counter() - t0
+    warm = best_of(lambda: bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD))
     rates["jaxgear"] = dict(seconds=warm, points_per_s=M / warm, rhs_per_s=4 * n_steps.sum() / warm,
                             compile_s=first - warm, devices=len(jax.devices()))
     bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD, lyapunov=True)
-    t0 = time.perf_counter()
-    bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT, periods=RECORD, lyapunov=True)
-    lyap = time.perf_counter() - t0
+    lyap = best_of(lambda: bifurcation(p, gear=2, rpm=rpm, sweep="independent", transient=TRANSIENT,
+                                       periods=RECORD, lyapunov=True))
     out["lyapunov_over_state_only"] = lyap / warm
     one = one_device_child()
     rates["jaxgear, 1 device"] = dict(seconds=one["seconds"], points_per_s=M / one["seconds"],
@@ -171,7 +180,8 @@ def main():
         c1 = time.perf_counter()
         bare(m, y0, h, int(n) * (TRANSIENT + RECORD)).block_until_ready()
         c2 = time.perf_counter()
-        t_scan += c2 - c1
+        t_scan += min(c2 - c1, best_of(lambda: bare(m, y0, h, int(n) * (TRANSIENT + RECORD)).block_until_ready(),
+                                       REPEATS - 1))
         compile_scan += max(0.0, (c1 - c0) - (c2 - c1))
     rates["lax.scan RK4 by hand, 1 core"] = dict(seconds=t_scan, points_per_s=M / t_scan,
                                                  rhs_per_s=4 * n_steps.sum() / t_scan,
@@ -210,18 +220,13 @@ def main():
     c0 = time.perf_counter()
     rk4_final(Y0[0].copy(), H[0], 10, *arrs[0])
     compile_nb = time.perf_counter() - c0
-    c0 = time.perf_counter()
-    for k in range(M):
-        rk4_final(Y0[k].copy(), H[k], int(n_steps[k]), *arrs[k])
-    serial = time.perf_counter() - c0
+    serial = best_of(lambda: [rk4_final(Y0[k].copy(), H[k], int(n_steps[k]), *arrs[k]) for k in range(M)])
     rates["numba serial"] = dict(seconds=serial, points_per_s=M / serial, rhs_per_s=4 * n_steps.sum() / serial,
                                  compile_s=compile_nb)
     c0 = time.perf_counter()
     batch(Y0[:2], H[:2], np.array([10, 10]), W[:2], *common)
     compile_par = time.perf_counter() - c0
-    c0 = time.perf_counter()
-    batch(Y0, H, n_steps.astype(np.int64), W, *common)
-    par = time.perf_counter() - c0
+    par = best_of(lambda: batch(Y0, H, n_steps.astype(np.int64), W, *common))
     rates["numba prange"] = dict(seconds=par, points_per_s=M / par, rhs_per_s=4 * n_steps.sum() / par,
                                  compile_s=compile_par)
     # --- 2. scipy ---------------------------------------------------------------------------

@@ -51,7 +51,7 @@ def main():
     for gear, rpm in POINTS:
         p = jg.Params()
         first, sim = timed(lambda: jg.simulate(p, gear=gear, rpm=rpm).y)
-        run, _ = timed(lambda: jg.simulate(p, gear=gear, rpm=rpm).y)
+        run = min(timed(lambda: jg.simulate(p, gear=gear, rpm=rpm).y)[0] for _ in range(3))  # best of 3
         s = jg.simulate(p, gear=gear, rpm=rpm)
         n_steps = int(s.steps_taken)
         model = twospeed.assemble(p, gear, rpm)
@@ -60,10 +60,11 @@ def main():
         bare = jax.jit(scan_rk4, static_argnums=3)
         bare_first, _ = timed(lambda: bare(model, y0, h, n_steps))
         bare_run, y_bare = timed(lambda: bare(model, y0, h, n_steps))
+        bare_run = min(bare_run, *(timed(lambda: bare(model, y0, h, n_steps))[0] for _ in range(2)))
         # the diffrax stepping alone (jaxgear's engine without the record's observables): same steps
         stepper = jax.jit(lambda y, hh, n: integrate.advance(twospeed.vector_field, model, y, 0.0, hh, n))
         timed(lambda: stepper(y0, h, n_steps))
-        step_run, _ = timed(lambda: stepper(y0, h, n_steps))
+        step_run = min(timed(lambda: stepper(y0, h, n_steps))[0] for _ in range(3))
         row = dict(gear=gear, rpm=rpm, steps=n_steps, compile_s=first - run, run_s=run,
                    us_per_step=1e6 * run / n_steps, rhs_evals_per_s=4 * n_steps / run,
                    scan_run_s=bare_run, scan_compile_s=bare_first - bare_run, simulate_over_scan=run / bare_run,

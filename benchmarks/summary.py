@@ -60,6 +60,24 @@ def targets(compare, fig11, cost):
     return out
 
 
+def markdown(compare, fig11, goals, meta):
+    """The README's performance tables, from this run's figures."""
+    lines = ["| method (same work, one process) | points/s | RHS evaluations/s | GFLOP/s | % of peak | jaxgear is |",
+             "|---|---|---|---|---|---|"]
+    for k, v in compare["rates"].items():
+        lines.append(f"| {k} | {v['points_per_s']:.2f} | {v['rhs_per_s']:.3g} | {v['gflops']:.2f} | "
+                     f"{100 * v['fraction_of_peak']:.2f} | {v['jaxgear_speedup']:.2f}x |")
+    lines += ["", "| target | measured | goal | met |", "|---|---|---|---|"]
+    for g in goals:
+        lines.append(f"| {g['what']} | {g['measured']:.2f} | {g['target']} | {'yes' if g['met'] else '**no**'} |")
+    if fig11:
+        f = fig11["fig11_both_directions"]
+        lines += ["", f"Fig. 11, {f['n_speeds']} speeds x 2 directions: {f['sweep']['seconds']:.0f} s "
+                  f"({f['sweep']['steps'] / 1e6:.0f} M RK4 steps, {f['sweep']['us_per_step']:.2f} us per step), "
+                  f"peak RSS {f['peak_rss_gb']:.2f} GB."]
+    return "\n".join(lines)
+
+
 def main():
     compare, fig11 = _load("compare.json"), _load("fig11.json")
     cost, width, gradient = _load("simulate_cost.json"), _load("batch_width.json"), _load("gradient.json")
@@ -97,6 +115,9 @@ def main():
     print(f"\n{'target':<62} {'measured':>9} {'goal':>8}  met")
     for g in goals:
         print(f"{g['what']:<62} {g['measured']:9.2f} {g['target']:>8}  {'yes' if g['met'] else 'NO'}")
+    if compare:
+        print("\nMarkdown (README):\n")
+        print(markdown(compare, fig11, goals, meta))
     path = RESULTS / "latest.json"
     path.write_text(json.dumps(latest, indent=1, default=float) + "\n")
     print(f"\nwrote {path}")

@@ -314,11 +314,16 @@ def _layout(order, steps, cost, batch_size, n_dev):
         while len(wide) % n_dev:  # a batch of padding alone on a device costs more than its lanes singly
             smallest = wide.pop(min(range(len(wide)), key=lambda i: wide[i].size))
             single += [smallest[s : s + 1] for s in range(smallest.size)]
-        total = sum(B * LANE_COST.get(B, 0.31) * cost[w].max() for w in wide) + sum(cost[s[0]] for s in single)
+        total = _layout_cost(B, wide, single, cost)
         if total < best[0]:
             best = (total, B, wide, single)
         B *= 2
     return best[1:]
+
+
+def _layout_cost(B, wide, single, cost):
+    """Estimated cost of a layout, in units of one point's steps run alone."""
+    return sum(B * LANE_COST.get(B, 0.31) * cost[w].max() for w in wide) + sum(cost[s[0]] for s in single)
 
 
 def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed, batch_size, lyapunov):
@@ -333,9 +338,19 @@ def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed
     steps, transient = grid.steps[iv, ir], grid.transient_fresh[iv, ir]
     order = np.lexsort((-transient, -steps))  # by steps per period, then transient: similar batches
     cost = steps * (transient + n_record)
-    B, wide, single = _layout(order, steps, cost, int(batch_size), devices.count())
+    n_dev = devices.count_for(order.size)
+    if devices.wide_batches_safe(n_dev):
+        B, wide, single = _layout(order, steps, cost, int(batch_size), n_dev)
+    else:
+        # XLA's CPU runtime deadlocks (every thread idle, no error) when two devices of one
+        # process run wide vmapped batches at once: either all devices with one point at a
+        # time, or one device with wide batches, whichever the cost model says is cheaper.
+        B, wide, single = _layout(order, steps, cost, int(batch_size), 1)
+        if _layout_cost(B, wide, single, cost) >= cost.sum() / n_dev:
+            B, wide, single = 1, [], [order[s : s + 1] for s in range(order.size)]
+        else:
+            n_dev = 1
     parts, layouts = [], []
-    n_dev = devices.count_for(len(wide) + len(single))
     load = np.zeros(n_dev)
     for width, members in ((B, wide), (1, single)):
         if not members:
