@@ -17,7 +17,8 @@ evaluations/s of each, ratios to jaxgear, the FLOP rate and its fraction of the 
 peak (benchmarks/flops.py), the extrapolated time for the paper's Fig. 11 (1024 speeds x 2
 directions, default transient and record), compile times, jaxgear's sweep with the Lyapunov
 exponent against without, and the same sweep on one device (a child process: a process's device
-count is fixed when JAX starts) against all. Writes benchmarks/results/compare.json.
+count is fixed when JAX starts) against all, and in one local process per core
+(jax.distributed on localhost, one device each). Writes benchmarks/results/compare.json.
 Run: `make bench` (installs numba from benchmarks/requirements.txt).
 """
 
@@ -91,7 +92,17 @@ def best_of(fn, repeats=REPEATS):
 
 
 def jaxgear_only():
-    """The jaxgear sweep of this work alone (a child process with its own device count): JSON on stdout."""
+    """The jaxgear sweep of this work alone (a child process with its own device count): JSON on stdout.
+
+    With JG_COORDINATOR, JG_PROCESSES and JG_PROCESS_ID set, the child joins a jax.distributed
+    run of that many local processes, one device each (`jaxgear --devices 1 --coordinator ...`).
+    """
+    if os.environ.get("JG_COORDINATOR"):
+        from jaxgear import devices
+
+        devices.configure(1)
+        devices.initialize(os.environ["JG_COORDINATOR"], int(os.environ["JG_PROCESSES"]),
+                           int(os.environ["JG_PROCESS_ID"]))
     p = Params()
     rpm = np.linspace(1000.0, 20000.0, M)
     t0 = time.perf_counter()
@@ -107,6 +118,22 @@ def one_device_child():
     done = subprocess.run([sys.executable, __file__, "--jaxgear-only"], env=env, capture_output=True, text=True,
                           check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def processes_child(n=2):
+    """The same jaxgear sweep in n local processes of one device each (jax.distributed on localhost)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        port = s.getsockname()[1]
+    procs = [subprocess.Popen([sys.executable, __file__, "--jaxgear-only"], stdout=subprocess.PIPE,
+                              stderr=subprocess.DEVNULL, text=True,
+                              env=dict(os.environ, JG_COORDINATOR=f"localhost:{port}", JG_PROCESSES=str(n),
+                                       JG_PROCESS_ID=str(i)))
+             for i in range(n)]
+    outs = [p.communicate()[0] for p in procs]
+    return json.loads(outs[0].strip().splitlines()[-1])
 
 
 def main():
@@ -166,6 +193,13 @@ def main():
                                       rhs_per_s=4 * n_steps.sum() / one["seconds"], compile_s=one["compile_s"],
                                       devices=1)
     out["devices_speedup"] = one["seconds"] / warm
+    n_proc = os.cpu_count() or 1
+    if n_proc > 1:
+        two = processes_child(n_proc)
+        rates[f"jaxgear, {n_proc} processes x 1 device"] = dict(
+            seconds=two["seconds"], points_per_s=M / two["seconds"], rhs_per_s=4 * n_steps.sum() / two["seconds"],
+            compile_s=two["compile_s"], devices=n_proc)
+        out["processes_speedup"] = one["seconds"] / two["seconds"]
     # --- 4. hand-written scan ------------------------------------------------------------
     from simulate_cost import scan_rk4
 

@@ -38,6 +38,8 @@ def targets(compare, fig11, cost):
         rows.append(("sweep on 1 device / hand-written lax.scan RK4 (time)", compare["sweep_1_device_over_scan"],
                      "<= 1.25"))
         rows.append(("2 devices / 1 device (speed-up)", compare["devices_speedup"], ">= 1.8"))
+        if "processes_speedup" in compare:
+            rows.append(("2 processes x 1 device / 1 device (speed-up)", compare["processes_speedup"], ">= 1.8"))
         rows.append(("Lyapunov / state-only sweep (time)", compare["lyapunov_over_state_only"], "<= 2"))
         rows.append(("compile, batched sweep (s)", r["jaxgear"]["compile_s"], "< 10"))
     if cost:

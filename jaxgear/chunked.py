@@ -74,7 +74,10 @@ def run_chunked(run: Callable[[np.ndarray], xr.Dataset], axis: str, values: np.n
     parts = []
     for n in range(len(starts)):
         with xr.open_dataset(store / f"part_{n:05d}.nc", engine="scipy") as ds:
-            parts.append(ds.load())
+            ds = ds.load()
+        for var in ds.variables.values():
+            var.encoding.clear()  # written afresh below; the parts' string encodings do not carry over
+        parts.append(ds)
     merged = xr.concat(parts, dim=axis, data_vars="minimal", coords="minimal", compat="override",
                        combine_attrs="override")
     merged.attrs["elapsed_s"] = float(sum(p.attrs.get("elapsed_s", 0.0) for p in parts))
@@ -134,7 +137,9 @@ class Progress:
         elapsed = time.perf_counter() - self.t0
         rate = self.computed / elapsed if elapsed > 0 and self.computed else float("nan")
         left = self.total - self.done
-        eta = f"{left / rate:.0f} s" if rate == rate and rate > 0 else "?"
+        known = rate == rate and rate > 0
+        eta = f"{left / rate:.0f} s" if known else "?"
+        speed = f"{rate:.1f}" if known else "-"
         self.say(f"{self.label} [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} points "
-                 f"({100 * self.done / max(1, self.total):.1f} %), {rate:.1f} points/s, ETA {eta}"
+                 f"({100 * self.done / max(1, self.total):.1f} %), {speed} points/s, ETA {eta}"
                  + (f"  {what}" if what else ""))

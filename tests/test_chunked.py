@@ -65,7 +65,7 @@ def test_progress_bar_counts_points_rate_and_eta():
     bar.skip(20)  # found stored: counted as done, not in the rate
     bar.advance(30, "chunk 2/4")
     bar.finish()
-    assert "20/100 points (20.0 %)" in lines[0] and "ETA ?" in lines[0]
+    assert "20/100 points (20.0 %), - points/s, ETA ?" in lines[0]
     assert "[#####.....] 50/100 points (50.0 %)" in lines[1] and "points/s" in lines[1] and "chunk 2/4" in lines[1]
     eta = float(lines[1].split("ETA ")[1].split(" s")[0])
     rate = float(lines[1].split("%), ")[1].split(" points/s")[0])
