@@ -126,7 +126,7 @@ def map_blocks(fn, shared, xs, *, n_dev: int | None = None):
     (default `count_for` of the shortest) and the caller has balanced it (`balance`), so no
     device waits on another. Each device's block is put on that device and fn is called once
     per device, each from its own thread, so the devices run (and compile) concurrently: on
-    XLA's CPU backend this scales better than one shard_map program (benchmarks/README.md).
+    XLA's CPU backend this scaled better than one shard_map program (docs/performance.md).
     In a distributed run every device of every process takes a block (devices ordered by
     process), each process computes its own, and the blocks are gathered onto every process
     (a barrier of the coordination service, then `multihost_utils.process_allgather`); the
