@@ -294,6 +294,9 @@ def _make_grid(spec, params, gear, rpm, values, param, transient, steps, samples
 LANE_COST = {1: 1.0, 16: 0.59, 32: 0.41, 64: 0.36, 128: 0.33, 256: 0.31}
 
 
+WIDE_LANES = 16  # from here on a vmapped batch is "wide" (devices.wide_batches_safe)
+
+
 def _layout(order, steps, cost, batch_size, n_dev):
     """Batches of equal step counts: (B, wide batches of B lanes, single points), cheapest of the B tried.
 
@@ -408,7 +411,10 @@ def _run_chains(spec, params, gear, param, grid, n_record, samples, directions, 
             keeps.append(np.concatenate([np.zeros(lead.size, bool), np.ones(core.size, bool)]))
             dirs.append(d)
     L = max(r.size for r in rows)
-    deal = devices.balance(len(rows))  # chains of equal length: equal counts per device balance the work
+    n_dev = devices.count_for(len(rows))
+    if n_lanes >= WIDE_LANES and not devices.wide_batches_safe(n_dev):
+        n_dev = 1  # a chain's lanes are a vmapped batch: wide ones on two devices at once deadlock XLA CPU
+    deal = devices.balance(len(rows), n_dev=n_dev)  # chains of equal length: equal counts balance the work
     rows = [rows[i] if i >= 0 else rows[0] for i in deal]
     keeps = [keeps[i] if i >= 0 else np.zeros_like(keeps[0]) for i in deal]
     dirs = [dirs[i] if i >= 0 else dirs[0] for i in deal]
@@ -428,7 +434,7 @@ def _run_chains(spec, params, gear, param, grid, n_record, samples, directions, 
     transient[:, 0] = grid.transient_fresh[iv[:, 0, 0], ir[:, 0, 0]]
     statics = (spec.name, gear, param, n_record, samples, lyapunov)
     out = _as_dict(devices.map_blocks(lambda prm, u: _continuation(*statics, prm, *u), params,
-                                      (xs, jnp.asarray(steps), jnp.asarray(transient)), n_dev=devices.count_for(len(rows))))
+                                      (xs, jnp.asarray(steps), jnp.asarray(transient)), n_dev=n_dev))
     res = {}
     sel = np.nonzero(keep)
     d_idx = np.asarray(dirs)[sel[0]]

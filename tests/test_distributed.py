@@ -104,3 +104,27 @@ def test_gradient_band_across_two_processes_equals_one_process(tmp_path):
     one = _single(SENSITIVITY, tmp_path / "one.json", 2)
     assert set(two["parameters"]) == {"bearing_stiffness", "mesh_damping_ratio"}
     assert two["value"] == one["value"] and two["parameters"] == one["parameters"]
+
+
+WIDE = """
+import numpy as np, jaxgear
+from jaxgear.sweep import bifurcation
+assert len(jaxgear.devices.jax.devices()) == 2
+s = np.geomspace(1e6, 1e9, 32)
+a = bifurcation(gear=2, rpm=np.linspace(6000, 15000, 16), param="bearing_stiffness", values=s, transient=20, periods=10)
+b = bifurcation(gear=2, rpm=np.linspace(6000, 9000, 8), param="bearing_stiffness", values=s, sweep="both",
+                transient=20, periods=10)
+print(a.attrs["n_points"], b.attrs["n_points"])
+"""
+
+
+def test_wide_batches_on_two_devices_finish():
+    """32-lane batches, independent and as continuation lanes, in a 2-device process.
+
+    Before `devices.wide_batches_safe`, both sweeps deadlocked XLA's CPU runtime every time
+    (all threads idle, no error); a hang here fails on the timeout instead of stalling CI.
+    """
+    done = subprocess.run([sys.executable, "-c", WIDE], capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ, JAXGEAR_DEVICES="2", JAX_PLATFORMS="cpu"))
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ["512", "512"]
