@@ -59,9 +59,12 @@ def run_chunked(run: Callable[[np.ndarray], xr.Dataset], axis: str, values: np.n
     if plan[0]:
         raise refused or ParameterError(f"process 0 refused the run of {out} (its error says why)")
     todo = [n for n in range(len(starts)) if not plan[1 + n]]
-    say = progress or (lambda text: print(text, file=sys.stderr, flush=True)) if leader else (lambda text: None)
+    if leader:
+        say = progress or (lambda text: print(text, file=sys.stderr, flush=True))
+    else:
+        say = lambda text: None  # noqa: E731  (process 0 reports)
     bar = Progress(total=len(values) * points_per_unit, say=say, label=out.name)
-    bar.skip(sum(len(values[starts[n]:starts[n] + chunk]) for n in range(len(starts)) if n not in todo)
+    bar.skip(sum(len(values[starts[n]:starts[n] + chunk]) for n in range(len(starts)) if plan[1 + n])
              * points_per_unit)
     for n in todo:
         i = starts[n]

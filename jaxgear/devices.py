@@ -14,9 +14,10 @@ results onto every process (a barrier of the coordination service, then
 so a process that finishes early waits only at that barrier, whose timeout is a day, not
 inside XLA, whose CPU collectives give up after seconds.
 
-Units are dealt host-side (`balance`): equal counts per device, costs round-robin, so the
-devices finish together and the layout, hence every number, depends only on the global device
-count: two processes of one device each compute exactly what one process of two devices does.
+Units are dealt host-side (`balance`): longest first onto the least loaded device, so the
+devices finish together and the layout, hence every number, depends only on the costs and the
+global device count: two processes of one device each compute exactly what one process of two
+devices does.
 """
 
 from __future__ import annotations
@@ -36,6 +37,13 @@ _BARRIER_TIMEOUT_MS = 24 * 3600 * 1000
 _barriers = itertools.count()
 
 
+def _barrier(kind: str) -> None:
+    """Wait for every process at the coordination service (not in XLA, whose CPU collectives time out)."""
+    from jax._src import distributed
+
+    distributed.global_state.client.wait_at_barrier(f"jaxgear_{kind}_{next(_barriers)}", _BARRIER_TIMEOUT_MS)
+
+
 def _cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
@@ -52,7 +60,8 @@ def configure(n: int | None = None, *, strict: bool = True) -> int:
     Must run before JAX computes anything (the devices of a process are fixed then). An
     explicit `--xla_force_host_platform_device_count` in XLA_FLAGS wins over the default.
     With `strict`, asking for a count that can no longer be had is an error; without, the
-    process keeps what it has. Returns the count asked for.
+    process keeps what it has. Returns the count set (the count JAX already had, if it had
+    started; 0 when left to XLA_FLAGS or, without `strict`, to a later strict call).
     """
     if not strict:
         try:
@@ -153,10 +162,9 @@ def map_blocks(fn, shared, xs, *, n_dev: int | None = None):
     local = jax.tree_util.tree_map(lambda *a: np.concatenate(a, axis=0), *outs)
     if not multi:
         return local
-    from jax._src import distributed
     from jax.experimental import multihost_utils
 
-    distributed.global_state.client.wait_at_barrier(f"jaxgear_gather_{next(_barriers)}", _BARRIER_TIMEOUT_MS)
+    _barrier("gather")
     return jax.tree_util.tree_map(np.asarray, multihost_utils.process_allgather(local, tiled=True))
 
 
@@ -185,8 +193,7 @@ def balance(n_units: int, cost: np.ndarray | None = None, load: np.ndarray | Non
     """
     n_dev = n_dev or count_for(n_units)
     cost = np.ones(n_units) if cost is None else np.asarray(cost, dtype=float)
-    start = np.zeros(n_dev) if load is None else np.asarray(load, dtype=float)[:n_dev].copy()
-    work = start.copy()
+    work = np.zeros(n_dev) if load is None else np.array(load, dtype=float)[:n_dev]
     lists = [[] for _ in range(n_dev)]
     for i in np.argsort(-cost, kind="stable"):
         d = int(np.argmin(work))
@@ -201,10 +208,9 @@ def agree(values):
     """Process 0's `values` (a NumPy array) on every process: decisions taken once, shared by all."""
     if jax.process_count() == 1:
         return np.asarray(values)
-    from jax._src import distributed
     from jax.experimental import multihost_utils
 
-    distributed.global_state.client.wait_at_barrier(f"jaxgear_agree_{next(_barriers)}", _BARRIER_TIMEOUT_MS)
+    _barrier("agree")
     return np.asarray(multihost_utils.broadcast_one_to_all(np.asarray(values)))
 
 

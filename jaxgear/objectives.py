@@ -225,8 +225,10 @@ def band_values(params: Params, gear: int, band: Band, name: str, theta: dict | 
     n_units = len(units["rpm"])
     cost = units["steps"] * (units["transient"] + units["record"])
     order = devices.balance(n_units, cost)
-    idx = np.where(order < 0, 0, order)
-    xs = {k: jnp.asarray(a[idx]) for k, a in units.items()}
+    pad = order < 0
+    xs = {k: np.asarray(a)[np.where(pad, int(np.argmin(cost)), order)] for k, a in units.items()}
+    xs["transient"] = np.where(pad, 0, xs["transient"])  # padding: the cheapest unit, no transient, discarded
+    xs = {k: jnp.asarray(a) for k, a in xs.items()}
     arrays = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=jnp.float64), params)
     statics = (gear, name, mode, band.max_steps, band.max_periods)
     v, ok, g = devices.map_blocks(lambda shared, u: _values(*statics, *shared, u), (arrays, theta), xs)

@@ -292,22 +292,24 @@ def _make_grid(spec, params, gear, rpm, values, param, transient, steps, samples
 # Cost per point of a vmapped batch relative to one point alone, on XLA's CPU backend (this RHS,
 # measured with benchmarks/batch_width.py): below 16 lanes a batch is slower than its points alone.
 LANE_COST = {1: 1.0, 16: 0.59, 32: 0.41, 64: 0.36, 128: 0.33, 256: 0.31}
+WIDE_LANES = 16  # the narrowest batch worth vmapping; from here on it is "wide" (devices.wide_batches_safe)
 
 
-WIDE_LANES = 16  # from here on a vmapped batch is "wide" (devices.wide_batches_safe)
+def _lane_cost(width: int) -> float:
+    return LANE_COST.get(width, LANE_COST[max(LANE_COST)])
 
 
 def _layout(order, steps, cost, batch_size, n_dev):
     """Batches of equal step counts: (B, wide batches of B lanes, single points), cheapest of the B tried.
 
-    For each width B (powers of two from 16 up to `batch_size`) a group of equal step counts fills
+    For each width B (powers of two from WIDE_LANES up to `batch_size`) a group of equal step counts fills
     wide batches, a remainder of at least half a batch is padded into one more, and the rest run
     one point at a time; wide batches are then dissolved into single points until they split
     evenly over the devices. The width with the least estimated cost (LANE_COST) wins.
     """
     groups = [order[steps[order] == n] for n in np.unique(steps[order])[::-1]]
     best = (float(cost.sum()), 1, [], [g[s : s + 1] for g in groups for s in range(g.size)])
-    B = 16
+    B = WIDE_LANES
     while B <= batch_size:
         wide, single = [], []
         for group in groups:
@@ -326,7 +328,7 @@ def _layout(order, steps, cost, batch_size, n_dev):
 
 def _layout_cost(B, wide, single, cost):
     """Estimated cost of a layout, in units of one point's steps run alone."""
-    return sum(B * LANE_COST.get(B, 0.31) * cost[w].max() for w in wide) + sum(cost[s[0]] for s in single)
+    return sum(B * _lane_cost(B) * cost[w].max() for w in wide) + sum(cost[s[0]] for s in single)
 
 
 def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed, batch_size, lyapunov):
@@ -361,7 +363,7 @@ def _run_independent(spec, params, gear, param, grid, n_record, samples, K, seed
         batches = np.stack([np.concatenate([m, np.full(width - m.size, -1)]) for m in members])  # -1: padding
         real = np.where(batches < 0, batches.max(axis=1, keepdims=True), batches)
         b_steps, b_trans = steps[real[:, 0]], transient[real].max(axis=1)  # the longest transient, for all
-        b_cost = width * LANE_COST.get(width, 1.0) * b_steps * (b_trans + n_record)
+        b_cost = width * _lane_cost(width) * b_steps * (b_trans + n_record)
         deal, load = devices.balance(len(batches), b_cost, load, n_dev=n_dev)
         pad = deal < 0
         batches = np.where(pad[:, None], -1, batches[np.maximum(deal, 0)])
