@@ -120,3 +120,47 @@ def test_a_lane_major_sweep_equals_simulate():
         np.testing.assert_allclose(ds["Xm2"].values[i], np.asarray(sim.poincare_X[:, 0]), rtol=0, atol=1e-10)
         np.testing.assert_allclose(float(ds["ppv_Xm2"][i]), float(sim.ppv[0]), rtol=1e-10)
         np.testing.assert_allclose(float(ds["rms_Xm0"][i]), float(sim.rms[1]), rtol=1e-10)
+
+
+def test_a_ragged_batch_gives_each_lane_its_own_steps():
+    """Lanes with their own steps per period and transients (one with none: a padding lane) equal each lane alone."""
+    model = jg.TwoSpeed(gear=2)
+    rpm = np.array([1500.0, 2500.0, 3200.0, 17000.0])  # 3 lanes of their own counts, one past the rest
+    steps = np.asarray(model.default_steps({"rpm": rpm}))
+    steps[3] = 0  # a padding lane: set up, no step
+    transient = np.array([3, 5, 4, 0])
+    assert len(set(steps.tolist())) == 4
+    x = dict(rpm=jnp.asarray(rpm), value=jnp.zeros(4))
+    zero = jnp.zeros((4, 40))
+    go = lambda xs, n, tr: modes.lane_points(model, None, 3, 1, (), xs, zero[: len(n)], jnp.zeros(len(n)),  # noqa: E731
+                                             jnp.ones(len(n), bool), jnp.asarray(n), jnp.asarray(tr), lyapunov=True)
+    batch, y_end, _, ok = go(x, steps, transient)
+    assert bool(ok[:3].all())
+    for i in range(3):
+        alone, y_alone, _, _ = modes.lane_points(model, None, 3, 1, (), {k: v[i : i + 1] for k, v in x.items()},
+                                                 zero[:1], jnp.zeros(1), jnp.ones(1, bool), int(steps[i]),
+                                                 int(transient[i]), lyapunov=True)
+        for a, b in ((batch.poincare, alone.poincare), (batch.moments.maximum, alone.moments.maximum),
+                     (batch.moments.mean, alone.moments.mean), (batch.log_stretch, alone.log_stretch)):
+            np.testing.assert_allclose(a[i], b[0], rtol=0, atol=1e-11 * max(1.0, float(jnp.abs(b).max())))
+        np.testing.assert_allclose(y_end[i], y_alone[0], rtol=0, atol=1e-11 * float(jnp.abs(y_alone).max()))
+
+
+def test_a_point_does_not_depend_on_its_batch():
+    """Mixed step counts and transients laid out in ragged batches on 2 devices equal the points one at a time."""
+    from jaxgear.placement import layout
+
+    rpm = np.linspace(1200.0, 3000.0, 20)  # regular, 20 different step counts
+    model = jg.TwoSpeed(gear=2)
+    steps = model.default_steps({"rpm": rpm})
+    _, plans = layout.plan(steps, np.full(20, 4), 3, 16, 2, layout.LANE_COST, ragged=True)
+    ragged = [b for b in plans if b.members.shape[1] > 1]
+    assert ragged and any(len(set(row[row > 0].tolist())) > 1 for b in ragged for row in b.steps)
+    for b in plans:  # every lane carries its own point's bounds
+        real = b.members >= 0
+        np.testing.assert_array_equal(b.steps[real], steps[b.members[real]])
+    kw = dict(gear=2, rpm=rpm, sweep="independent", transient=4, periods=3)
+    wide, alone = jg.bifurcation(**kw, batch_size=16), jg.bifurcation(**kw, batch_size=1)
+    for name in ("Xm2", "ppv_Xm2", "rms_Xm0"):
+        a, b = wide[name].values, alone[name].values
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-11 * float(np.abs(b).max()))

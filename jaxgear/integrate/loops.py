@@ -38,16 +38,28 @@ from jaxgear.integrate.step import Stepper
 __all__ = ["advance", "record", "Record", "moments", "switched"]
 
 
+def _hold(go, new, old):
+    """`new` where `go` (per lane, the last axis), else `old`: a lane past its own step count keeps its carry."""
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(go, a, b), new, old)
+
+
 def advance(f: Callable, args, y, t0, h, n, solver_name: str = "rk4"):
-    """Take `n` (may be traced) fixed steps of size h from (t0, y); returns y(t0 + n h)."""
+    """Take `n` (may be traced) fixed steps of size h from (t0, y); returns y(t0 + n h).
+
+    In the lane-major layout (y (m, L)) `n` may be (L,), one count per lane (a ragged batch):
+    the loop runs to the longest and each lane holds its state once its own count is done, so
+    every lane takes exactly the steps it would take alone.
+    """
     stepper = Stepper(f, args, solver_name)
     state = stepper.init(t0, y, h)
+    ragged = jnp.ndim(n) > 0
 
     def body(i, carry):
         y, state = carry
-        return stepper.take(t0 + i * h, y, h, state)
+        new = stepper.take(t0 + i * h, y, h, state)
+        return _hold(i < n, new, carry) if ragged else new
 
-    return jax.lax.fori_loop(0, n, body, (y, state))[0]
+    return jax.lax.fori_loop(0, jnp.max(n) if ragged else n, body, (y, state))[0]
 
 
 class Record(eqx.Module):
@@ -88,10 +100,16 @@ def record(f: Callable, args, y, t0, period, steps, n_periods: int, *, observe: 
     With `lanes`, y is a batch in the lane-major layout (n, L) (`integrate.lanes`): t0,
     period may be (L,), `observe` returns (k, L), a tangent is (n, L) (one per lane) and
     `project`, `norm` act on (n, L); the checks, the renormalisation and the flags are per
-    lane, and every field of the result gains a trailing lane axis.
+    lane, and every field of the result gains a trailing lane axis. `steps` may then be (L,)
+    too (a ragged batch, no series): each period runs to the longest count, and a lane past
+    its own holds everything it carries (state, moments, tangent), so each lane's numbers are
+    those of its own steps.
     """
     stepper = Stepper(f, args, solver_name)
     h = period / steps
+    ragged = lanes and jnp.ndim(steps) > 0
+    if ragged and keep_series:
+        raise ValueError("record: a series needs one step count for the batch (steps of shape (), not (L,))")
     sub = steps // samples
     with_tangent = tangent is not None
     with_observe = observe is not None
@@ -111,6 +129,18 @@ def record(f: Callable, args, y, t0, period, steps, n_periods: int, *, observe: 
             buf = None
 
         def body(i, c):
+            new = step(i, c)
+            if not ragged:
+                return new
+            # the per-lane carries; buf (no series in a ragged batch) never changes, v is () without a tangent
+            held = (0, 1, 2, 3, 5, 6) if with_tangent else (0, 1, 2, 3, 6)
+            kept = _hold(i < steps, tuple(new[j] for j in held), tuple(c[j] for j in held))
+            out = list(new)
+            for j, a in zip(held, kept):
+                out[j] = a
+            return tuple(out)
+
+        def step(i, c):
             y, state, stats, ok, buf, v, before = c
             t = t_start + i * h
             if with_tangent:
@@ -138,7 +168,8 @@ def record(f: Callable, args, y, t0, period, steps, n_periods: int, *, observe: 
 
         state = stepper.init(t_start, y, h)
         before = (value, rate * rate_factor) if with_observe else None
-        y, _, stats, ok, buf, v, _ = jax.lax.fori_loop(0, steps, body, (y, state, stats, ok, buf, v, before))
+        n_loop = jnp.max(steps) if ragged else steps
+        y, _, stats, ok, buf, v, _ = jax.lax.fori_loop(0, n_loop, body, (y, state, stats, ok, buf, v, before))
         log_growth = jnp.zeros(())
         if with_tangent:
             v, log_growth = (running.renormalise_lanes if lanes else running.renormalise)(v, project, norm)

@@ -1,15 +1,15 @@
 """Batch layout of independent points: which points share a batch, and which device runs it.
 
 Points of a sweep differ in their loop bounds (steps per period, transient periods). A batch
-(lane-major, or a vmapped vector field) runs in lockstep, so its members should share their
-steps per period (the transient of the longest is taken for all); wider batches cost less per
-point on XLA's CPU backend (`LANE_COST`, `VMAP_COST`, measured with benchmarks/batch_width.py),
-up to a point. `layout` chooses the
-width, `plan` pads the batches and deals them longest-first over the devices
-(`devices.balance`), so the devices finish together and the layout (hence every number)
-depends only on the costs and the device count.
+(lane-major, or a vmapped vector field) runs in lockstep to its longest bounds, each lane
+holding once its own are done, so every point takes exactly its own steps and its numbers do
+not depend on its batch; what a batch costs is its width times its longest bounds, so its
+members should be alike. Wider batches cost less per point on XLA's CPU backend (`LANE_COST`,
+`VMAP_COST`, measured with benchmarks/batch_width.py), up to a point. `layout` chooses the
+width and the members (equal steps per period together; in the lane engine also ragged batches
+of what is left over), `plan` pads the batches and deals them longest-first over the devices
+(`devices.balance`), so the devices finish together.
 """
-
 from __future__ import annotations
 
 import equinox as eqx
@@ -23,7 +23,7 @@ __all__ = ["LANE_COST", "VMAP_COST", "WIDE_LANES", "lane_cost", "layout", "layou
 # transmission (benchmarks/batch_width.py, one core): in the lane-major layout (`integrate.lanes`,
 # models with a lane form) and as a vmapped vector field (the rest), where below 16 lanes a batch
 # is slower than its points alone.
-LANE_COST = {1: 1.0, 16: 0.23, 32: 0.16, 64: 0.15, 128: 0.14, 256: 0.21}
+LANE_COST = {1: 1.0, 16: 0.29, 32: 0.21, 64: 0.18, 128: 0.17, 256: 0.25}
 VMAP_COST = {1: 1.0, 16: 0.59, 32: 0.41, 64: 0.36, 128: 0.33, 256: 0.31}
 WIDE_LANES = 16  # the narrowest batch run as one; from here on it is "wide"
 
@@ -33,18 +33,42 @@ def lane_cost(width: int, costs: dict = LANE_COST) -> float:
     return costs.get(width, costs[max(costs)])
 
 
-def layout(order, steps, cost, batch_size, n_dev, costs: dict = LANE_COST):
-    """Batches of equal step counts: (B, wide batches of B lanes, single points), the quickest of those tried.
+def _unit(B, members, head, tail, costs):
+    """Cost of one batch of width B: its lanes run in lockstep to the longest transient and the longest record."""
+    return B * lane_cost(B, costs) * (head[members].max() + tail[members].max())
 
-    For each width B (powers of two from WIDE_LANES up to `batch_size`) a group of equal step counts fills
-    wide batches, a remainder of at least half a batch is padded into one more, and the rest run
-    one point at a time; also tried: the same with wide batches dissolved into single points
-    until they split evenly over the devices. The layout whose devices finish first (`makespan`,
-    with the engine's `costs`) wins; ties go to the least total work.
+
+def _pooled(pool, B, head, tail, costs, tries: int = 64):
+    """Ways to run the leftover points `pool` (longest first): (ragged batches, singles) with the first
+    k alone and the rest cut into batches of B, a last, partial batch kept only where it costs
+    less than its points alone; for every k (at most `tries` of them, evenly spread)."""
+    out = []
+    for k in np.unique(np.linspace(0, pool.size, min(tries, pool.size + 1)).astype(int)):
+        rest = pool[k:]
+        wide = [rest[s : s + B] for s in range(0, rest.size, B)]
+        if wide and wide[-1].size < B and _unit(B, wide[-1], head, tail, costs) >= (head + tail)[wide[-1]].sum():
+            wide = wide[:-1]
+        taken = np.concatenate(wide) if wide else np.zeros(0, int)
+        out.append((wide, [pool[s : s + 1] for s in range(pool.size) if not np.isin(pool[s], taken)]))
+    return out
+
+
+def layout(order, head, tail, batch_size, n_dev, costs: dict = LANE_COST, ragged: bool = False, steps=None):
+    """Batches: (B, wide batches of B lanes, single points), the quickest of those tried.
+
+    `head`, `tail`: each point's steps in its transient and in its record. For each width B
+    (powers of two from WIDE_LANES up to `batch_size`) a group of equal step counts (`steps`)
+    fills wide batches, a remainder of at least half a batch is padded into one more; with
+    `ragged` (an engine that runs each lane to its own counts), the points left over are cut
+    into ragged batches (longest first, `_pooled`) where that costs less than running them
+    alone, and the rest run one point at a time. Also tried: the same with wide batches
+    dissolved into single points until they split evenly over the devices. The layout whose
+    devices finish first (`makespan`, with the engine's `costs`) wins; ties go to the least total work.
     """
+    cost = head + tail
     groups = [order[steps[order] == n] for n in np.unique(steps[order])[::-1]]
     singles = [g[s : s + 1] for g in groups for s in range(g.size)]
-    best_key, best = (makespan(1, [], singles, cost, costs, n_dev), float(cost.sum())), (1, [], singles)
+    best_key, best = (makespan(1, [], singles, head, tail, costs, n_dev), float(cost.sum())), (1, [], singles)
     B = WIDE_LANES
     while B <= batch_size:
         wide, single = [], []
@@ -52,34 +76,42 @@ def layout(order, steps, cost, batch_size, n_dev, costs: dict = LANE_COST):
             cut = group.size - group.size % B if group.size % B < B // 2 else group.size
             wide += [group[s : s + B] for s in range(0, cut, B)]
             single += [group[s : s + 1] for s in range(cut, group.size)]
-        candidates = [(list(wide), list(single))]
-        while len(wide) % n_dev:
-            smallest = wide.pop(min(range(len(wide)), key=lambda i: wide[i].size))
-            single += [smallest[s : s + 1] for s in range(smallest.size)]
+        ways = [(wide, single)]
+        if ragged and len(single) > 1:
+            pool = np.concatenate(single)
+            pool = pool[np.lexsort((-head[pool], -steps[pool]))]  # longest first: neighbours waste least
+            ways = [(wide + pooled, alone) for pooled, alone in _pooled(pool, B, head, tail, costs)]
+        candidates = []
+        for wide, single in ways:
+            wide, single = list(wide), list(single)
             candidates.append((list(wide), list(single)))
+            while len(wide) % n_dev:
+                smallest = wide.pop(min(range(len(wide)), key=lambda i: wide[i].size))
+                single += [smallest[s : s + 1] for s in range(smallest.size)]
+                candidates.append((list(wide), list(single)))
         for w, sg in candidates:
-            key = (makespan(B, w, sg, cost, costs, n_dev), layout_cost(B, w, sg, cost, costs))
+            key = (makespan(B, w, sg, head, tail, costs, n_dev), layout_cost(B, w, sg, head, tail, costs))
             if key < best_key:
                 best_key, best = key, (B, w, sg)
         B *= 2
     return best
 
 
-def makespan(B, wide, single, cost, costs: dict, n_dev: int) -> float:
+def makespan(B, wide, single, head, tail, costs: dict, n_dev: int) -> float:
     """Estimated time until the last device is done: the batches dealt as `plan` deals them (padding left out)."""
     load = np.zeros(n_dev)
     if wide:
-        unit = np.array([B * lane_cost(B, costs) * cost[w].max() for w in wide])
+        unit = np.array([_unit(B, w, head, tail, costs) for w in wide])
         _, load = devices.balance(len(unit), unit, load, n_dev=n_dev)
     if single:
-        _, load = devices.balance(len(single), np.array([cost[s[0]] for s in single], dtype=float), load,
-                                  n_dev=n_dev)
+        _, load = devices.balance(len(single), np.array([head[s[0]] + tail[s[0]] for s in single], dtype=float),
+                                  load, n_dev=n_dev)
     return float(load.max())
 
 
-def layout_cost(B, wide, single, cost, costs: dict = LANE_COST):
+def layout_cost(B, wide, single, head, tail, costs: dict = LANE_COST):
     """Estimated cost of a layout, in units of one point's steps run alone."""
-    return sum(B * lane_cost(B, costs) * cost[w].max() for w in wide) + sum(cost[s[0]] for s in single)
+    return sum(_unit(B, w, head, tail, costs) for w in wide) + sum(head[s[0]] + tail[s[0]] for s in single)
 
 
 class Batches(eqx.Module):
@@ -87,23 +119,25 @@ class Batches(eqx.Module):
 
     members: np.ndarray  # (batches, width) point indices, -1 for padding
     filled: np.ndarray  # the same with padding replaced by a real point (of the batch, else the cheapest)
-    steps: np.ndarray  # (batches,) steps per period of each batch
-    transient: np.ndarray  # (batches,) transient periods of each batch (its longest)
+    steps: np.ndarray  # (batches, width) steps per period of each lane (0 in a padding batch)
+    transient: np.ndarray  # (batches, width) transient periods of each lane (0 in a padding batch)
 
 
-def plan(steps, transient, n_record, batch_size, n_dev, costs: dict = LANE_COST):
+def plan(steps, transient, n_record, batch_size, n_dev, costs: dict = LANE_COST, ragged: bool = False):
     """Lay out independent points (loop bounds `steps`, `transient`) into batches dealt over `n_dev` devices.
 
     Returns (n_dev, [Batches]): one `Batches` per width used (wide, then single points), each
-    already in device order (device d takes the d-th contiguous block). A device that would get
-    nothing of a width gets padding batches: the cheapest point with no transient, discarded.
-    Wide batches run on every device at once: the programs hold no batched LAPACK call
-    (`integrate.linalg`), which is what deadlocked XLA's CPU pool when two devices of one
-    process ran them together.
+    already in device order (device d takes the d-th contiguous block). Every lane keeps its
+    own point's bounds (the engine runs a batch to its longest and holds the lanes that are
+    done), so a point's numbers do not depend on the layout; without `ragged` only equal steps
+    per period share a batch. A device with fewer batches of a width than another is padded
+    with batches that set up the cheapest point and take no step (0 steps per period), discarded. Wide batches run on every device at once:
+    the programs hold no batched LAPACK call (`integrate.linalg`), which is what deadlocked
+    XLA's CPU pool when two devices of one process ran them together.
     """
     order = np.lexsort((-transient, -steps))  # by steps per period, then transient: similar batches
-    cost = steps * (transient + n_record)
-    B, wide, single = layout(order, steps, cost, int(batch_size), n_dev, costs)
+    head, tail = steps * transient, steps * n_record
+    B, wide, single = layout(order, head, tail, int(batch_size), n_dev, costs, ragged, steps)
     out = []
     load = np.zeros(n_dev)
     for width, members in ((B, wide), (1, single)):
@@ -111,14 +145,14 @@ def plan(steps, transient, n_record, batch_size, n_dev, costs: dict = LANE_COST)
             continue
         batches = np.stack([np.concatenate([m, np.full(width - m.size, -1)]) for m in members])  # -1: padding
         real = np.where(batches < 0, batches.max(axis=1, keepdims=True), batches)
-        b_steps, b_trans = steps[real[:, 0]], transient[real].max(axis=1)  # the longest transient, for all
-        b_cost = width * lane_cost(width, costs) * b_steps * (b_trans + n_record)
+        b_cost = np.array([_unit(width, r, head, tail, costs) for r in real])
         deal, load = devices.balance(len(batches), b_cost, load, n_dev=n_dev)
         pad = deal < 0
         batches = np.where(pad[:, None], -1, batches[np.maximum(deal, 0)])
-        # a padding batch computes the cheapest point of the sweep with no transient, discarded
-        b_steps = np.where(pad, steps.min(), b_steps[np.maximum(deal, 0)])
-        b_trans = np.where(pad, 0, b_trans[np.maximum(deal, 0)])
+        real = np.where(pad[:, None], order[-1], real[np.maximum(deal, 0)])
+        # a padding batch sets up the cheapest point of the sweep and takes no step (discarded)
+        b_steps = np.where(pad[:, None], 0, steps[real])
+        b_trans = np.where(pad[:, None], 0, transient[real])
         fill = batches.max(axis=1, keepdims=True)
         fill = np.where(fill < 0, order[-1], fill)
         out.append(Batches(batches, np.where(batches < 0, fill, batches), b_steps, b_trans))

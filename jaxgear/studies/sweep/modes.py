@@ -56,8 +56,9 @@ def point(model: Model, param, n_record, samples, x, y_start, phase_start, fresh
           lyapunov=False):
     """One operating point: set its leaves, assemble, (re)start, transient, record. Pure; vmapped and scanned.
 
-    `steps` and `n_transient` must not be batched under `vmap`: a loop whose trip count differs
-    between lanes runs in lockstep with a select on every carry.
+    `steps` should not be batched under `vmap` (a loop whose trip count differs between lanes
+    runs in lockstep with a select on every carry); `n_transient` may be, as a sweep's batch
+    batches it so that every point takes its own transient.
     """
     m, args, y0, t0, rate = _start(model, param, x, y_start, phase_start, fresh, key)
     T = m.period(args)
@@ -92,7 +93,9 @@ def lane_points(model: Model, param, n_record, samples, coefficients, x, y_start
 
     Each point is set up as `point` sets it up (vmapped: assembly, initial state, period); the
     batch then steps as one (n, L) system (`integrate.lanes`) through the same loops. Returns
-    what `vmap(point)` returns, to rounding (`tests/test_lanes.py`).
+    what `vmap(point)` returns, to rounding (`tests/test_lanes.py`). `steps` and `n_transient`
+    may be scalars or (L,): a ragged batch, each lane taking its own counts (`integrate.loops`
+    holds a lane once its own are done), so a point's numbers do not depend on its batch.
     """
     def setup(x1, y1, ph1, fr1, k1):
         m, args, y0, t0, rate = _start(model, param, x1, y1, ph1, fr1, k1)
@@ -125,26 +128,31 @@ def _state_like(model: Model):
 
 @eqx.filter_jit
 def _independent(model, param, n_record, samples, lyapunov, parts):
-    """One device's share. parts: one (xs, steps, transient, keys) per batch width, xs leaves
-    (batches, B); steps, transient (batches,): lax.map over the batches, vmap within one batch
-    (whose members share their loop bounds)."""
+    """One device's share. parts: one (xs, steps, transient, keys) per batch width, xs leaves,
+    steps and transient (batches, B): lax.map over the batches. A batch of a model with a lane
+    form runs in the lane engine (ragged: each member its own steps and transient; one point
+    alone as L = 1, which is faster than its vector field); else vmapped, its members sharing
+    their steps per period (the layout puts only equal counts together) and each taking its
+    own transient."""
     zero = _state_like(model)
     coefficients = lane_coefficients(model, param)
 
     def batch(item):
         x, n, tr, key = item
         width = jax.tree_util.tree_leaves(x)[0].shape[0]
-        if coefficients is not None and width >= layout.WIDE_LANES:
+        if coefficients is not None:
             keys = None if key is None else jax.vmap(jax.random.wrap_key_data)(key)
             y_zero = jnp.zeros((width,) + zero.shape)
+            if width == 1:
+                n, tr = n[0], tr[0]  # scalar bounds: the plain loops, nothing held
             return lane_points(model, param, n_record, samples, coefficients, x, y_zero, jnp.zeros(width),
                                jnp.ones(width, bool), n, tr, keys, lyapunov)[0]
 
-        def one(x1, k1):
+        def one(x1, tr1, k1):
             k1 = None if k1 is None else jax.random.wrap_key_data(k1)
-            return point(model, param, n_record, samples, x1, zero, 0.0, True, n, tr, k1, lyapunov)[0]
+            return point(model, param, n_record, samples, x1, zero, 0.0, True, n[0], tr1, k1, lyapunov)[0]
 
-        return jax.vmap(one)(x, key)
+        return jax.vmap(one)(x, tr, key)
 
     return tuple(jax.lax.map(batch, part) for part in parts)
 
@@ -168,7 +176,7 @@ def _continuation(model, param, n_record, samples, lyapunov, xs, steps, transien
             y_prev, phase_prev, ok_prev, is_first = carry
             x, n, tr = pos
             fresh = is_first | ~ok_prev
-            if coefficients is not None and lanes >= layout.WIDE_LANES:
+            if coefficients is not None:  # at every width: L = 1 too is faster than the point's field
                 out, y_end, phase_end, ok = lane_points(model, param, n_record, samples, coefficients, x, y_prev,
                                                         phase_prev, fresh, n, tr, lyapunov=lyapunov)
                 return (y_end, phase_end, ok, jnp.array(False)), out
@@ -199,8 +207,9 @@ def run_independent(model: Model, param, grid: Grid, n_record, samples, K, seed,
     iv, ir = np.repeat(iv.ravel(), K), np.repeat(ir.ravel(), K)
     member = np.tile(np.arange(K), n_v * n_r)
     steps, transient = grid.steps[iv, ir], grid.transient_fresh[iv, ir]
-    costs = layout.VMAP_COST if lane_coefficients(model, param) is None else layout.LANE_COST
-    n_dev, plans = layout.plan(steps, transient, n_record, batch_size, devices.count_for(iv.size), costs)
+    lanes = lane_coefficients(model, param) is not None
+    costs = layout.LANE_COST if lanes else layout.VMAP_COST
+    n_dev, plans = layout.plan(steps, transient, n_record, batch_size, devices.count_for(iv.size), costs, ragged=lanes)
     parts = []
     for b in plans:
         keys = None
