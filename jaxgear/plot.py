@@ -142,6 +142,51 @@ def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
     return _save(fig, path)
 
 
+def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | None = None) -> Path:
+    """A continued branch of periodic orbits: PPV of each observable against the parameter.
+
+    Stable parts solid, unstable dashed, bifurcation points marked and labelled; a brute-force
+    sweep (`bifurcation(..., sweep='both')`) of the same axis, if given, drawn beneath as dots
+    (forward blue, backward red), so the branch shows where the jumps of the sweeps come from.
+    """
+    param = branch.attrs["param"]
+    names = [v[len("ppv_"):] for v in branch.data_vars if v.startswith("ppv_")]
+    fig, axes = plt.subplots(len(names), 1, figsize=(8, 3.6 * len(names)), sharex=True, squeeze=False,
+                             constrained_layout=True)
+    x = branch[param].values
+    stable = branch["stable"].values
+    marks = {"fold": ("o", "C2"), "period-doubling": ("s", "C1"), "neimark-sacker": ("D", "C4"), "grazing": ("^", "C5")}
+    for row, name in enumerate(names):
+        ax = axes[row, 0]
+        if sweep is not None and f"ppv_{name}" in sweep:
+            ppv = sweep[f"ppv_{name}"]
+            axis = param if param in ppv.dims else ppv.dims[-1]
+            directions = list(sweep["direction"].values) if "direction" in ppv.dims else ["forward"]
+            for d, direction in enumerate(directions):
+                y = ppv.isel(direction=d) if "direction" in ppv.dims else ppv
+                ax.plot(sweep[axis].values, np.ravel(y.values), ".", ms=3, alpha=0.6,
+                        color={"forward": "C0", "backward": "C3"}.get(direction, "k"), label=f"sweep {direction}")
+        y = branch[f"ppv_{name}"].values
+        for i in range(len(x) - 1):  # each segment in the style of its stability
+            style = "-" if stable[i] and stable[i + 1] else "--"
+            ax.plot(x[i : i + 2], y[i : i + 2], style, color="k", lw=1.2)
+        for label, (marker, colour) in marks.items():
+            at = branch["bifurcation"].values == label
+            if at.any():
+                ax.plot(x[at], y[at], marker, color=colour, ms=7, label=label)
+                for xi, yi in zip(x[at], y[at]):
+                    ax.annotate(f"{label} {xi:.4g}", (xi, yi), textcoords="offset points", xytext=(4, 4), fontsize=7)
+        ax.plot([], [], "-", color="k", label="stable orbit")
+        ax.plot([], [], "--", color="k", label="unstable orbit")
+        ax.set(ylabel=f"PPV {name}")
+        ax.legend(fontsize=7, loc="best")
+    period = branch.attrs.get("periods", 1)
+    axes[-1, 0].set(xlabel=param)
+    axes[0, 0].set_title(f"{branch.attrs.get('model', '')}: period-{period} orbits by continuation "
+                         f"({branch.attrs.get('stop_reason', '')})", fontsize=9)
+    return _save(fig, path)
+
+
 def chaos_map_figure(ds: xr.Dataset, path: str | Path) -> Path:
     """Colour map of the maximal Lyapunov exponent over (parameter, speed), chaotic region outlined.
 

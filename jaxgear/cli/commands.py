@@ -21,9 +21,9 @@ from typing import Optional
 import typer
 from typer.exceptions import Abort, TyperException
 
-from jaxgear.cli.options import (ConfigOpt, GearOpt, ModelOpt, OutOpt, ParamOpt, PeriodsOpt, PlotOpt, SetOpt,
-                                 StepsOpt, StrictOpt, TransientOpt, ValuesOpt, check_image, load_model, load_params,
-                                 parse_axis)
+from jaxgear.cli.options import (MAX_AXIS_POINTS, ConfigOpt, GearOpt, ModelOpt, OutOpt, ParamOpt, PeriodsOpt, PlotOpt,
+                                 SetOpt, StepsOpt, StrictOpt, TransientOpt, ValuesOpt, check_image, load_model,
+                                 load_params, parse_axis)
 from jaxgear.io.files import OutputError, check_outputs, lock, release_all, write_atomic, written
 from jaxgear.models.base import check_distinct
 from jaxgear.params import ParameterError
@@ -261,6 +261,66 @@ def lyapunov_command(
     bifurcation(model=model, gear=gear, rpm=rpm, sweep="independent", param=param, values=values, config=config,
                 set_=set_, transient_periods=transient_periods, periods=periods, steps=steps, chunks=None, overlap=8,
                 members=1, out=out, plot=plot, strict=strict, lyapunov=True, overwrite=overwrite)
+
+
+@app.command("continuation")
+def continuation_command(
+    model: str = ModelOpt,
+    gear: int = GearOpt,
+    param: str = typer.Option(..., "--param", help="The continuation parameter: rpm (the speed) or any numeric parameter."),
+    values: str = typer.Option(..., "--values", help="A:B: follow the branch from A toward B (A:B:N: first step 1/N of the range)."),
+    rpm: Optional[float] = typer.Option(None, "--rpm", help="The speed, when the parameter is not the speed."),
+    period: int = typer.Option(1, "--period", help="Orbits of this many forcing periods."),
+    config: Optional[Path] = ConfigOpt,
+    set_: list[str] = SetOpt,
+    transient_periods: Optional[int] = TransientOpt,
+    steps: Optional[int] = StepsOpt,
+    max_points: int = typer.Option(500, "--max-points", help="Points of the branch at most."),
+    sweep_points: int = typer.Option(0, "--sweep-points", help="Also run a brute-force sweep (both directions) of this many points, drawn beneath the branch."),
+    out: Path = OutOpt,
+    plot: Optional[Path] = PlotOpt,
+    overwrite: bool = OverwriteOpt,
+):
+    """A branch of periodic orbits by shooting and pseudo-arclength continuation, its Floquet multipliers and bifurcations."""
+    from jaxgear.io import write_netcdf
+    from jaxgear.studies.orbits import follow_branch
+    from jaxgear.studies.sweep import bifurcation as run
+
+    m = load_model(model, config, set_, gear=gear, rpm=rpm)
+    check_image(plot)
+    parts = values.split(":")
+    if len(parts) not in (2, 3):
+        raise ParameterError(f"--values {values!r}: give A:B (or A:B:N), the range the branch is followed over")
+    try:
+        a, b = float(parts[0]), float(parts[1])
+        n = int(parts[2]) if len(parts) == 3 else 50
+    except ValueError:
+        raise ParameterError(f"--values {values!r}: A and B must be numbers and N a whole number") from None
+    if n < 2 or n > MAX_AXIS_POINTS:
+        raise ParameterError(f"--values {values!r}: N must be 2 to {MAX_AXIS_POINTS}")
+    if period < 1 or max_points < 2 or sweep_points < 0:
+        raise ParameterError("--period must be >= 1, --max-points >= 2 and --sweep-points >= 0")
+    name = "rpm" if param == "rpm" and m.speed_axis is not None else param
+    with _writing({"--out": out, "--plot": plot}, [config, _model_file(model)], overwrite=overwrite,
+                  kinds={"--out": NC, "--plot": FIG}):
+        ds = follow_branch(m, m.speed_axis if name == "rpm" else name, a, b, periods=period, steps=steps,
+                           transient=transient_periods, ds=min(0.1, 1.0 / n), max_points=max_points)
+        write_netcdf(ds, out)
+        found = [f"{lab} at {v:.6g}" for lab, v in zip(ds["bifurcation"].values, ds[ds.attrs["param"]].values) if lab]
+        typer.echo(f"{ds.sizes['point']} orbits; {', '.join(found) or 'no bifurcation'}; "
+                   f"{ds.attrs['stop_reason']}; wrote {out}")
+        if plot is not None and _leader():
+            from jaxgear.plot import branch_figure
+
+            sweep = None
+            if sweep_points:
+                import numpy as np
+
+                axis = np.linspace(min(a, b), max(a, b), sweep_points)
+                kw = dict(rpm=axis) if name == "rpm" else dict(param=name, values=axis)
+                sweep = run(m, sweep="both", steps=steps, **kw)
+            branch_figure(ds, plot, sweep=sweep)
+            typer.echo(f"wrote {plot}")
 
 
 CHUNK_POINTS = 4096  # a map's default chunk: whole parameter rows holding about this many points

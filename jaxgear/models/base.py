@@ -175,6 +175,15 @@ class Model(eqx.Module):
         """|output| beyond this is a divergence: `bound` on the observables, none on the extras."""
         return np.concatenate([np.full(len(self.observables), self.bound), np.full(len(self.extra_outputs), np.inf)])
 
+    def contact_margins(self, t, y, args):
+        """Signed distances to the contact boundaries, (values (g,), time derivatives (g,)), or None (default).
+
+        Positive on the side of the static equilibrium; a periodic orbit whose minimum of a
+        margin passes through zero grazes that boundary (`studies.orbits`: the non-smooth
+        bifurcation where contact is lost or impacts start).
+        """
+        return None
+
     def perturb(self, args, y, key: PRNGKeyArray):
         """y displaced at random for an ensemble member: coordinates within +-2, rates within +-1."""
         a, b = jax.random.split(key)

@@ -165,6 +165,11 @@ class GearPair(Model):
     def observe(self, t, y, args: GearPairArrays):
         return observe(t, y, args)
 
+    def contact_margins(self, t, y, args: GearPairArrays):
+        """x - 1 (drive flank: contact lost below 0) and x + 1 (back flank: struck below 0), over the half backlash."""
+        del t, args
+        return jnp.stack([y[0] - 1.0, y[0] + 1.0]), jnp.stack([y[1], y[1]])
+
     def perturb(self, args, y, key):
         """x within +-2 half backlashes, x' within +-1 of the static contact."""
         a, b = jax.random.split(key)

@@ -1,0 +1,112 @@
+"""Periodic orbits: Newton's convergence, the closed-form multipliers of the linear branch, and the gear pair's
+frequency response followed around its fold (the jumps of both sweep directions, the grazing points)."""
+
+import numpy as np
+import pytest
+
+from jaxgear import GearPair, GearPairParams
+from jaxgear.models.gear_pair import non_impact_amplitude
+from jaxgear.params import ParameterError
+from jaxgear.studies.orbits import ShootingFailed, follow_branch, shoot
+from jaxgear.studies.sweep import bifurcation
+
+# the softening pair of tests/test_pair.py: the sweeps disagree in a band below resonance
+PAIR = GearPairParams(damping_ratio=0.05, mean_force=0.1, force_amplitude=0.02)
+STEPS = 128
+
+
+def _grazing_frequencies(p):
+    """Where the linear response's amplitude equals the mean load, A(W) = F_m: its roots around resonance."""
+    W = np.linspace(0.5, 1.5, 200001)
+    f = non_impact_amplitude(p, W) - p.mean_force
+    i = np.nonzero(np.sign(f[1:]) != np.sign(f[:-1]))[0]
+    return W[i] - f[i] * (W[i + 1] - W[i]) / (f[i + 1] - f[i])
+
+
+def test_newton_converges_quadratically_from_a_perturbed_orbit():
+    model = GearPair(PAIR.replace(frequency=1.3))
+    orbit = shoot(model, "frequency", 1.3, np.array([1.1, 0.0]), steps=STEPS, tol=1e-13)
+    assert orbit.residual < 1e-13 and orbit.iterations <= 3  # linear in contact: one step, then rounding
+    off = orbit.state + np.array([0.02, -0.01])
+    again = shoot(model, "frequency", 1.3, off, steps=STEPS, tol=1e-13)
+    np.testing.assert_allclose(again.state, orbit.state, rtol=0, atol=1e-12)
+    # an impacting orbit (piecewise smooth): still converges, in a few steps
+    imp = shoot(GearPair(PAIR.replace(frequency=1.0)), "frequency", 1.0, np.array([1.1, 0.0]), steps=STEPS)
+    assert imp.residual < 1e-10 and imp.iterations < 15
+
+
+def test_shooting_refuses_with_a_reason():
+    with pytest.raises(ShootingFailed, match="Newton did not converge"):
+        shoot(GearPair(PAIR.replace(frequency=1.0)), "frequency", 1.0, np.array([1.1, 0.0]), steps=STEPS, max_iter=1)
+    with pytest.raises(ParameterError, match="periods"):
+        shoot(GearPair(PAIR), "frequency", 1.0, np.array([1.1, 0.0]), steps=STEPS, periods=0)
+
+
+@pytest.fixture(scope="module")
+def branch():
+    return follow_branch(GearPair(PAIR), "frequency", 1.2, 0.6, steps=STEPS, ds=0.02, ds_max=0.05)
+
+
+def test_the_linear_branch_has_the_closed_form_multipliers(branch):
+    """In contact (x > 1 all along) the pair is x'' + 2 zeta x' + x = F: mu = exp((-zeta +- i sqrt(1 - zeta^2)) T)."""
+    W = branch["frequency"].values
+    contact = branch["contact_margin_min"].values[:, 0] > 0.01
+    assert contact.sum() >= 5
+    z = PAIR.damping_ratio
+    T = 2 * np.pi / W[contact]
+    lam = -z + 1j * np.sqrt(1 - z**2)  # eigenvalue of the flow; the map of N RK4 steps has R(h lam)^N exactly
+    hl = lam * T / STEPS
+    rk4 = (1 + hl + hl**2 / 2 + hl**3 / 6 + hl**4 / 24) ** STEPS
+    mods, angles = branch["multiplier_abs"].values[contact], branch["multiplier_angle"].values[contact]
+    for k in (0, 1):
+        np.testing.assert_allclose(mods[:, k], np.abs(rk4), rtol=1e-11)
+        np.testing.assert_allclose(np.abs(angles[:, k]), np.abs(np.angle(rk4)), atol=1e-10)
+        np.testing.assert_allclose(mods[:, k], np.exp(-z * T), rtol=1e-5)  # the flow's, to the RK4 error
+    np.testing.assert_allclose(branch["ppv_X"].values[contact], 2 * non_impact_amplitude(PAIR, W[contact]),
+                               rtol=1e-6)
+    assert branch["stable"].values[contact].all()
+
+
+def test_the_branch_grazes_where_the_linear_amplitude_reaches_the_load_and_folds_at_the_jump(branch):
+    labels = list(branch["bifurcation"].values)
+    W = branch["frequency"].values
+    graze = W[[i for i, s in enumerate(labels) if s == "grazing"]]
+    folds = W[[i for i, s in enumerate(labels) if s == "fold"]]
+    lo, hi = _grazing_frequencies(PAIR)
+    # the non-impact branch grazes at both ends of the band, where its amplitude reaches the mean load
+    assert graze.size == 2 and branch.attrs["stop_reason"].startswith("left the range")
+    assert ((W >= 0.6) & (W <= 1.2)).all(), (labels, branch.attrs)
+    assert np.min(np.abs(graze - hi)) < 1e-5 and np.min(np.abs(graze - lo)) < 1e-5, (graze, lo, hi)
+    # impacting from the upper grazing down to the first fold (stable), unstable back up to a second fold next to the
+    # lower grazing, where the branch joins the non-impact one again: the saddle between the two attractors
+    assert folds.size == 2, folds
+    i1, i2 = (i for i, s in enumerate(labels) if s == "fold")
+    stable = branch["stable"].values
+    assert stable[:i1].all() and not stable[i1 + 1 : i2].any() and stable[i2 + 1 :].all()
+    assert folds[0] < lo < folds[1] < hi
+    # the brute-force sweeps jump where the branch folds: down at the first fold, up at the second
+    grid = np.linspace(0.6, 1.2, 121)
+    ds = bifurcation(GearPair(PAIR), param="frequency", values=grid, sweep="both")
+    fwd, bwd = ds["ppv_X"].isel(direction=0).values, ds["ppv_X"].isel(direction=1).values
+    jump_up = grid[np.argmax(np.abs(np.diff(fwd)))]  # the last point of the forward sweep before its jump
+    jump_down = grid[np.argmax(np.abs(np.diff(bwd))) + 1]  # the last point of the backward sweep before its jump
+    step = grid[1] - grid[0]
+    assert folds[1] - step <= jump_up <= folds[1], (jump_up, folds)
+    assert folds[0] <= jump_down <= folds[0] + step, (jump_down, folds)
+
+
+def test_the_continuation_command(tmp_path):
+    from jaxgear.cli import main
+
+    out, fig = tmp_path / "branch.nc", tmp_path / "branch.png"
+    pair = ["--model", "gear_pair", "--set", "mean_force=0.1", "--set", "force_amplitude=0.02"]
+    assert main(["continuation", *pair, "--param", "frequency", "--values", "1.2:1.0", "--out", str(out),
+                 "--plot", str(fig)]) == 0
+    import xarray as xr
+
+    with xr.open_dataset(out) as ds:
+        assert list(ds["bifurcation"].values).count("grazing") == 1 and ds["stable"].values.all()  # no fold above 1
+        assert set(ds.data_vars) >= {"multiplier_abs", "multiplier_angle", "stable", "bifurcation", "ppv_X", "section_state"}
+    assert fig.stat().st_size > 0
+    assert main(["continuation", *pair, "--param", "frequency", "--values", "1.3", "--out", str(tmp_path / "x.nc")]) == 2
+    assert main(["continuation", *pair, "--param", "frequency", "--values", "1.2:1.0", "--out", str(out)]) == 2  # exists
