@@ -110,3 +110,45 @@ def test_the_continuation_command(tmp_path):
     assert fig.stat().st_size > 0
     assert main(["continuation", *pair, "--param", "frequency", "--values", "1.3", "--out", str(tmp_path / "x.nc")]) == 2
     assert main(["continuation", *pair, "--param", "frequency", "--values", "1.2:1.0", "--out", str(out)]) == 2  # exists
+
+
+def test_a_twenty_dof_orbit_is_the_attractor_of_the_sweep_with_the_monodromy_of_the_flow():
+    """2nd gear at 17000 rpm (periodic): the orbit of one intermediate-shaft revolution (z_g2 mesh periods, the
+    forcing's common period) by shooting from a transient. Its section samples are the sweep's Poincare samples;
+    its monodromy matrix (AD through the steps) is the map's finite-difference derivative; no tangent of the
+    sweep's exponent grows faster than its leading multiplier allows."""
+    import jax.numpy as jnp
+
+    import jaxgear as jg
+    from jaxgear import integrate
+    from jaxgear.models import twospeed
+    from jaxgear.studies.orbits import period_map, settle
+    from jaxgear.studies.orbits.shooting import map_and_jacobian
+
+    rpm = 17000.0
+    model = jg.TwoSpeed(gear=2, rpm=rpm)
+    z = int(model.params.gear_teeth_2)
+    steps = int(model.default_steps())
+    orbit = shoot(model, "rpm", rpm, settle(model, "rpm", rpm, steps), periods=z, steps=steps)
+    assert orbit.residual < 1e-10 and orbit.stable and orbit.multipliers.size == 36  # rigid mode, sleeve angle, rates
+    args = model.prepare(model.arrays())
+    T = float(twospeed.mesh_period(model.params, 2, rpm))
+    ds = jg.bifurcation(model, rpm=[rpm], sweep="independent", lyapunov=True)
+    rec = integrate.record(model.vector_field, args, jnp.asarray(orbit.state), 0.0, T, steps, z, observe=model.observe)
+    cycle = np.asarray(rec.poincare)[:, 0]
+    # a brute-force transient reaches it at the rate of its slowest mode, the vehicle's speed settling to its load
+    # (~7.8 1/s; removed from the multipliers with the rigid mode, as for the exponents): to 1e-4 after the sweep's
+    # 0.1 s, to rounding after 2.1 s (440 revolutions)
+    samples = ds["Xm2"].values.ravel()
+    assert min(np.max(np.abs(samples - np.resize(np.roll(cycle, -k), samples.size))) for k in range(z)) < 1e-4
+    long = jg.simulate(model, transient=440 * z, periods=z, steps=steps)
+    np.testing.assert_allclose(np.asarray(long.poincare_X)[:, 0], cycle, rtol=0, atol=1e-10)
+    _, M, _ = map_and_jacobian(model, "rpm", z, steps, jnp.asarray(orbit.state), rpm)
+    y = jnp.asarray(orbit.state)
+    for d in (model.tangent_start(args), jnp.zeros(40).at[20:].set(model.tangent_start(args)[:20] / T)):
+        eps = 1e-4
+        fd = (period_map(model, "rpm", z, steps, y + eps * d, rpm) - period_map(model, "rpm", z, steps, y - eps * d, rpm))
+        np.testing.assert_allclose(np.asarray(M) @ np.asarray(d), np.asarray(fd) / (2 * eps), rtol=0,
+                                   atol=1e-6 * float(jnp.abs(fd / (2 * eps)).max()))
+    floquet = np.log(np.abs(orbit.multipliers[0])) / (z * T)
+    assert float(ds["mle"].values.ravel()[0]) < floquet + 15.0  # finite-time scatter of the exponent: ~10 1/s

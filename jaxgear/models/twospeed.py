@@ -678,6 +678,12 @@ class TwoSpeed(Model):
     def rate_factor(self, args: TwoSpeedArrays):
         return args.omega_c  # Xdot is in units of s omega_c
 
+    def contact_margins(self, t, y, args: TwoSpeedArrays):
+        """X - 1 and X + 1 of each mesh (drive flank lost below 0; back flank struck below 0), half backlashes."""
+        X, Xdot = self.observe(t, y, args)
+        rate = Xdot * args.omega_c
+        return jnp.concatenate([X - 1.0, X + 1.0]), jnp.concatenate([rate, rate])
+
     def extras(self, t, y, args: TwoSpeedArrays):
         return body_accelerations(t, y, args)
 

@@ -38,7 +38,7 @@ import xarray as xr
 from jaxgear import integrate
 from jaxgear.models import Model
 from jaxgear.params import ParameterError
-from jaxgear.studies.orbits.shooting import ShootingFailed, map_and_jacobian, multipliers, neutral_basis, shoot, _point
+from jaxgear.studies.orbits.shooting import _point, map_and_jacobian, multipliers, neutral_basis, settle, shoot
 
 __all__ = ["follow_branch", "orbit_measures", "LABELS"]
 
@@ -115,12 +115,14 @@ def _tests(p: _Point, margins):
 
 def follow_branch(model: Model, name: str, start: float, stop: float, *, periods: int = 1, steps: int | None = None,
                   y0=None, transient: int | None = None, ds: float = 0.02, ds_min: float = 1e-5, ds_max: float = 0.1,
-                  max_points: int = 500, tol: float = 1e-10, locate: bool = True) -> xr.Dataset:
+                  max_points: int = 500, tol: float = 1e-10, locate: bool = True,
+                  locate_tol: float = 1e-4) -> xr.Dataset:
     """The branch of period-`periods` orbits through the one found at `name` = start, followed toward `stop`.
 
     The first orbit is shot from `y0` or from the end of a transient (`transient` periods, the
     model's default from its initial state) at `start`. Steps `ds` are in the scaled arclength
-    (the parameter range counts 1). The branch ends where the parameter leaves [start, stop],
+    (the parameter range counts 1); a bifurcation is located to `locate_tol` of the step it was
+    found in. The branch ends where the parameter leaves [start, stop],
     after `max_points`, or where the corrector fails at `ds_min` (the reason is in
     `attrs['stop_reason']`). Returns a Dataset along `point`: the parameter, `arclength`,
     `section_state` (the state at t = 0 mod N T), `ppv_*`/`rms_*` of each observable, `multiplier_abs`/`multiplier_angle` (sorted by
@@ -140,10 +142,7 @@ def follow_branch(model: Model, name: str, start: float, stop: float, *, periods
         steps = int(np.max(model.default_steps({name: np.linspace(lo, hi, 9)}))) if name in model.operating \
             else int(np.max(m0.default_steps()))
     if y0 is None:
-        args0 = m0.prepare(m0.arrays())
-        n_tr = int(m0.default_transient()) if transient is None else int(transient)
-        T0 = m0.period(args0)
-        y0 = integrate.advance(m0.vector_field, args0, m0.initial_state(args0), 0.0, T0 / steps, n_tr * steps)
+        y0 = settle(model, name, start, steps, transient)
     first = shoot(model, name, start, np.asarray(y0), periods=periods, steps=steps, tol=tol)
     Pi, Q, W = neutral_basis(model, name, start)
     frame = _Frame(Pi, Q, W, max(float(np.linalg.norm(W @ first.state)), 1e-300), abs(stop - start))
@@ -202,7 +201,8 @@ def follow_branch(model: Model, name: str, start: float, stop: float, *, periods
             continue
         new_meas = measures(new)
         found = _events(base, new, meas[-1][3], new_meas[3]) if locate else []
-        located = [_locate(correct, base, h, label, key, measures, (new, new_meas)) + (label,) for label, key in found]
+        located = [_locate(correct, base, h, label, key, measures, (new, new_meas), locate_tol) + (label,)
+                   for label, key in found]
         if located:  # the nearest event first; the step from there on is taken anew
             q, q_meas, hq, label = min(located, key=lambda e: e[2])
             points.append(q)

@@ -36,7 +36,7 @@ from jaxgear import integrate
 from jaxgear.models import Model
 from jaxgear.params import ParameterError
 
-__all__ = ["Orbit", "period_map", "map_and_jacobian", "neutral_basis", "multipliers", "shoot", "ShootingFailed"]
+__all__ = ["Orbit", "period_map", "map_and_jacobian", "neutral_basis", "multipliers", "settle", "shoot", "ShootingFailed"]
 
 
 class ShootingFailed(ValueError):
@@ -111,6 +111,15 @@ def multipliers(M: np.ndarray, Pi: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """Floquet multipliers of the monodromy M on the quotient by the neutral directions, by decreasing modulus."""
     mu = np.linalg.eigvals(Q.T @ Pi @ M @ Q)
     return mu[np.argsort(-np.abs(mu), kind="stable")]
+
+
+def settle(model: Model, name: str, value: float, steps: int, transient: int | None = None) -> np.ndarray:
+    """The state on the section after a brute-force transient from the model's initial state at `name` = value
+    (`transient` periods, default the model's): the usual first guess for `shoot`."""
+    m, args = _point(model, name, value)
+    n = int(m.default_transient()) if transient is None else int(transient)
+    T = m.period(args)
+    return np.asarray(integrate.advance(m.vector_field, args, m.initial_state(args), 0.0, T / steps, n * steps))
 
 
 def _size(W, v):
