@@ -155,7 +155,8 @@ def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | N
                              constrained_layout=True)
     x = branch[param].values
     stable = branch["stable"].values
-    marks = {"fold": ("o", "C2"), "period-doubling": ("s", "C1"), "neimark-sacker": ("D", "C4"), "grazing": ("^", "C5")}
+    marks = {"fold": ("o", "C2"), "period-doubling": ("s", "C1"), "neimark-sacker": ("D", "C4"),
+             "branch-point": ("v", "C6"), "grazing": ("^", "C5")}
     for row, name in enumerate(names):
         ax = axes[row, 0]
         if sweep is not None and f"ppv_{name}" in sweep:

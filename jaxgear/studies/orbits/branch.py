@@ -10,8 +10,10 @@ parameter over the requested range), so that it goes *around* folds where lam tu
 * predictor u_k + ds t_k; corrector: Newton on [F(u); t_k . (u - u_pred)] = 0 (the hyperplane
   through the prediction, orthogonal to the tangent);
 * step control: ds grows 1.5x after a corrector of <= 3 steps, halves after >= 6 and on a
-  failure, or where the corrector lands further than ds / 2 from the prediction (onto another
-  branch: near a grazing corner the branches come close); below `ds_min` the branch stops with the reason (the orbit is lost: chaos nearby, a
+  failure, where the corrector lands further than ds / 2 from the prediction, where the tangent
+  turns by more than 37 degrees or an observable's PPV changes by more than 25 % in one step
+  (each a sign of a step too long for the branch, or of a jump onto another branch: near folds
+  and grazing corners the branches come close); below `ds_min` the branch stops with the reason (the orbit is lost: chaos nearby, a
   non-smooth Jacobian at a grazing with the exact dead zone, a fold too sharp).
 
 Bifurcations, from sign changes of test functions between accepted points, each then located
@@ -21,6 +23,8 @@ by bisection in ds along the step (to 1e-6 of it) and inserted as a point of its
 * `period-doubling` (a multiplier through -1): det(Pi M + I) on the quotient, prod(mu + 1);
 * `neimark-sacker` (a complex pair through the unit circle, the torus route): prod over the
   complex pairs of (|mu|^2 - 1);
+* `branch-point` (a real multiplier through +1 where the branch does not fold: a pitchfork or
+  transcritical point, where another branch of orbits crosses): det(Pi M - I), prod(mu - 1);
 * `grazing` (the orbit touches a contact boundary; the non-smooth bifurcation where impacts
   start): the minimum over the orbit of each of the model's contact margins
   (`Model.contact_margins`), taken over every step with the Hermite extrema of `integrate.record`.
@@ -42,7 +46,7 @@ from jaxgear.studies.orbits.shooting import _point, map_and_jacobian, multiplier
 
 __all__ = ["follow_branch", "orbit_measures", "LABELS"]
 
-LABELS = ("fold", "period-doubling", "neimark-sacker", "grazing")
+LABELS = ("fold", "period-doubling", "neimark-sacker", "branch-point", "grazing")
 
 
 @partial(jax.jit, static_argnums=(1, 2, 3))
@@ -109,6 +113,7 @@ def _tests(p: _Point, margins):
         "fold": p.tangent[-1],
         "period-doubling": float(np.real(np.prod(mu + 1.0))),
         "neimark-sacker": float(np.prod(np.abs(complex_upper) ** 2 - 1.0)) if complex_upper.size else 1.0,
+        "branch-point": float(np.real(np.prod(mu - 1.0))),
         "grazing": margins,
     }
 
@@ -201,6 +206,9 @@ def follow_branch(model: Model, name: str, start: float, stop: float, *, periods
             continue
         new_meas = measures(new)
         found = _events(base, new, meas[-1][3], new_meas[3]) if locate else []
+        if not found and h > 4 * ds_min and (new.tangent @ base.tangent < 0.8 or _ppv_change(meas[-1], new_meas) > 0.25):
+            h *= 0.5  # the branch turns or its amplitude changes too fast for this step (or it jumped branches)
+            continue
         located = [_locate(correct, base, h, label, key, measures, (new, new_meas), locate_tol) + (label,)
                    for label, key in found]
         if located:  # the nearest event first; the step from there on is taken anew
@@ -224,14 +232,22 @@ def follow_branch(model: Model, name: str, start: float, stop: float, *, periods
     return _dataset(model, name, periods, steps, points, meas, arclength, labels, reason, start, stop)
 
 
+def _ppv_change(a, b) -> float:
+    """The largest relative change of an observable's peak-to-peak value between two points' measures."""
+    pa, pb = a[0] - a[1], b[0] - b[1]
+    return float(np.max(np.abs(pb - pa) / np.maximum(np.maximum(np.abs(pa), np.abs(pb)), 1e-300)))
+
+
 def _events(a: _Point, b: _Point, ga, gb):
     """(label, key) of each test function that changes sign from a to b (key: the margin index for grazing)."""
     ta, tb = _tests(a, ga), _tests(b, gb)
     out = []
-    for label in LABELS[:3]:
+    for label in LABELS[:4]:
         if np.sign(ta[label]) != np.sign(tb[label]) and ta[label] != 0:
             if label == "neimark-sacker" and _n_complex(a.mu) != _n_complex(b.mu):
                 continue  # a pair becoming real, not a crossing of the circle
+            if label == "branch-point" and np.sign(ta["fold"]) != np.sign(tb["fold"]):
+                continue  # the multiplier through +1 of a fold
             out.append((label, None))
     for k in range(np.size(ga)):
         if np.sign(ga[k]) != np.sign(gb[k]):

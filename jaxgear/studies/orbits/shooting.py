@@ -116,10 +116,15 @@ def multipliers(M: np.ndarray, Pi: np.ndarray, Q: np.ndarray) -> np.ndarray:
 def settle(model: Model, name: str, value: float, steps: int, transient: int | None = None) -> np.ndarray:
     """The state on the section after a brute-force transient from the model's initial state at `name` = value
     (`transient` periods, default the model's): the usual first guess for `shoot`."""
+    n = int(model.with_values({name: value}).default_transient()) if transient is None else int(transient)
+    return np.asarray(_settle(model, name, steps, value, n))
+
+
+@partial(jax.jit, static_argnums=(1, 2))
+def _settle(model: Model, name: str, steps: int, value, n):
     m, args = _point(model, name, value)
-    n = int(m.default_transient()) if transient is None else int(transient)
     T = m.period(args)
-    return np.asarray(integrate.advance(m.vector_field, args, m.initial_state(args), 0.0, T / steps, n * steps))
+    return integrate.advance(m.vector_field, args, m.initial_state(args), 0.0, T / steps, n * steps)
 
 
 def _size(W, v):
