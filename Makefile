@@ -44,10 +44,15 @@ figures: venv
 	$(BIN)/python benchmarks/figures_bench.py
 
 # The validation page (docs/validation.md): each figure's script runs if its result is missing
-# (about 7 minutes from nothing on 2 cores: benchmarks/figures_bench.py measured 421 s), then the page.
+# (about 9 minutes from nothing on 2 cores: the figure set 356 s in benchmarks/figures_bench.py, the orbits
+# about 2.5 minutes), then the page.
 RES := results/examples
-validate: venv $(RES)/fig07_09.nc $(RES)/fig11_13.nc $(RES)/fig15.nc $(RES)/fig16.nc $(RES)/fig17.nc $(RES)/responses.nc results/fig6_accelerations.nc
+validate: venv $(RES)/fig07_09.nc $(RES)/fig11_13.nc $(RES)/fig15.nc $(RES)/fig16.nc $(RES)/fig17.nc $(RES)/responses.nc results/fig6_accelerations.nc $(RES)/orbits_pair.nc $(RES)/orbits_gear1.nc $(RES)/orbits_gear2.nc
 	$(BIN)/python examples/validate.py
+
+# periodic orbits by continuation (docs/continuation.md): the gear pair, 1st and 2nd gear (about 3 minutes together)
+$(RES)/orbits_pair.nc $(RES)/orbits_gear1.nc $(RES)/orbits_gear2.nc: | venv
+	$(BIN)/python examples/paper_orbits.py $(subst orbits_,,$(basename $(notdir $@)))
 
 $(RES)/fig07_09.nc $(RES)/fig11_13.nc $(RES)/fig15.nc: | venv
 	$(BIN)/python examples/paper_bifurcation.py $(basename $(notdir $@))

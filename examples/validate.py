@@ -6,6 +6,7 @@ Reads the results of the figure scripts (run by `make validate` when missing):
     results/examples/fig16.nc, fig17.nc                   <- examples/paper_lyapunov.py
     results/examples/responses.nc                         <- examples/paper_responses.py
     results/fig6_accelerations.nc                         <- jaxgear accelerations
+    results/examples/orbits_pair.nc, orbits_gear1.nc, orbits_gear2.nc  <- examples/paper_orbits.py
 and runs the gear-pair checks itself (about a minute). Every number in the jaxgear column is
 computed here from those files; the verdicts are the developers' reading of them, written
 beside the reason.
@@ -220,10 +221,48 @@ def _figure(W, f, b, A, p):
     plt.close(fig)
 
 
+def _events(branch, label):
+    param = branch.attrs["param"]
+    return [float(v) for lab, v in zip(branch["bifurcation"].values, branch[param].values) if lab == label]
+
+
+def orbit_rows():
+    """The branches of periodic orbits (docs/continuation.md): what loses stability where, beside the sweeps' jumps."""
+    pair, g1, g2 = load("orbits_pair"), load("orbits_gear1"), load("orbits_gear2")
+    folds, graze = _events(pair, "fold"), _events(pair, "grazing")
+    rows = [("gear pair, periodic orbits", "the impacting branch folds back at the jump-down frequency and joins the "
+             "non-impact branch through an unstable branch where it grazes",
+             f"continued from W = 1.2 to 0.6: grazing at {', '.join(f'{v:.6f}' for v in graze)} (closed form: "
+             f"A(W) = F_m), folds at {', '.join(f'{v:.4f}' for v in folds)}, unstable between the folds",
+             "**agrees**: the folds are the two sweeps' jumps (tests/test_orbits.py checks both, and the grazings "
+             "against the closed form to 1e-5)", "examples/paper_orbits.py pair")]
+    pd, bp = _events(g2, "period-doubling"), _events(g2, "branch-point")
+    stable = g2["stable"].values
+    rows.append(("2nd gear, routes to chaos", "chaos entered via quasi-periodic motion (conclusion 1); regular again "
+                 "above ~15500-15700 rpm",
+                 f"the period-{g2.attrs['periods']} orbit followed down from 17000 rpm: a real multiplier through +1 "
+                 f"and back at {', '.join(f'{v:.0f}' for v in bp)} rpm, then a period doubling at {pd[0]:.0f} rpm "
+                 f"(more on the unstable branch at {', '.join(f'{v:.0f}' for v in pd[1:])}); stable at "
+                 f"{int(stable.sum())} of {stable.size} orbits",
+                 "**disagrees on this exit**: the periodic motion above the chaotic band ends in a period doubling "
+                 "(the sweeps turn chaotic below it), not a torus; whether a cascade follows needs branch switching "
+                 "(not built)", "examples/paper_orbits.py gear2"))
+    gr = _events(g1, "grazing")
+    rows.append(("1st gear hysteresis, periodic orbits", "hysteresis band (MODEL.md: forward jump 13700-13800 rpm, "
+                 "backward 12550-12650 rpm)",
+                 f"the lower branch from 12300 rpm: stable, grazing at {gr[0]:.1f} rpm (contact loss), lost at "
+                 f"{float(g1['rpm'].values[-1]):.1f} rpm ({g1.attrs['stop_reason'].split(':')[0]})",
+                 "**partly**: the forward jump is where the lower branch ends; the unstable branch to the backward "
+                 "jump is not obtained (the fixed-step map is not smooth enough there for Newton: docs/continuation.md)",
+                 "examples/paper_orbits.py gear1"))
+    return rows
+
+
 CONCLUSIONS = [
     ("(1) 2nd gear far more nonlinear than 1st; chaos below 14000 rpm in 2nd gear; routes via quasi-periodic motion; "
      "hysteresis", "**agrees** that 2nd gear is the nonlinear one and chaotic mostly below ~15000 rpm, and that 1st "
-                   "gear shows hysteresis near its mesh resonance; the route to chaos is not resolved at 200 speeds"),
+                   "gear shows hysteresis near its mesh resonance; the periodic motion above 2nd gear's chaotic band "
+                   "ends in a period doubling of its period-34 orbit, not a torus (continuation row)"),
     ("(2) small TVMS ratios (3.33-13.72) cause chaos, larger (13.72-20) quasi-stable motion",
      "**disagrees** with the published data: the STE dominates; no TVMS threshold (Fig. 15 row)"),
     ("(3) stiffer bearings reduce, then remove chaos", "**agrees qualitatively**: the chaotic share of 3000-15000 rpm "
@@ -235,19 +274,20 @@ CONCLUSIONS = [
 def main():
     import shutil
 
-    for name in ("fig07_09", "fig11_13", "fig15", "fig16", "fig17"):  # the figures the page shows
+    for name in ("fig07_09", "fig11_13", "fig15", "fig16", "fig17", "orbits_pair", "orbits_gear1", "orbits_gear2"):
         if (RES / f"{name}.png").exists():
             shutil.copyfile(RES / f"{name}.png", FIG / f"{name}.png")
     rows = bifurcation_rows() + response_rows() + lyapunov_rows() + [fig6_row()]
     pair_rows, pair_s = gear_pair_rows()
-    rows += pair_rows
+    rows += pair_rows + orbit_rows()
     lines = ["# Validation: the paper side by side, and the classic gear pair",
              "",
              "Generated by `make validate` (`examples/validate.py`): each row gives the paper's reported numbers "
              "(MODEL.md Sec. 8), what jaxgear finds with the published data (numbers computed from the result files "
              "of the script named in the last column), and a verdict with its likely reason. Figures: "
              "`docs/figures/fig07_09.png`, `fig11_13.png`, `fig15.png`, `fig16.png`, `fig17.png`, "
-             "`fig06_accelerations.png`, `gear_pair_frc.png`, and the single-speed `fig08.png`, `fig10.png`, `fig12.png`, "
+             "`fig06_accelerations.png`, `gear_pair_frc.png`, `orbits_pair.png`, `orbits_gear1.png`, `orbits_gear2.png`, "
+             "and the single-speed `fig08.png`, `fig10.png`, `fig12.png`, "
              "`fig14.png`.",
              "",
              "| figure | paper | jaxgear | verdict | script |",
@@ -264,6 +304,9 @@ def main():
               "![Fig. 12](figures/fig12.png)", "", "![Fig. 14](figures/fig14.png)", "",
               "![Fig. 15](figures/fig15.png)", "", "![Fig. 16](figures/fig16.png)", "", "![Fig. 17](figures/fig17.png)",
               "", "![Fig. 6](figures/fig06_accelerations.png)", "", "![gear pair](figures/gear_pair_frc.png)", "",
+              "![gear pair, periodic orbits](figures/orbits_pair.png)", "",
+              "![2nd gear, periodic orbits](figures/orbits_gear2.png)", "",
+              "![1st gear, periodic orbits](figures/orbits_gear1.png)", "",
               f"(gear-pair checks: {pair_s:.0f} s on this machine.)", ""]
     (ROOT / "docs" / "validation.md").write_text("\n".join(lines))
     print(f"wrote docs/validation.md ({len(rows)} rows) and docs/figures/gear_pair_frc.png")
