@@ -122,3 +122,15 @@ def test_gearbox_exponent_separates_regular_and_chaotic_points():
     assert mle[0] < 0 and mle[1] > 1000  # MODEL.md Sec. 7: ~ -40 1/s regular, 3200 1/s at 8000 rpm
     assert ds["regime"].values[1] == "chaotic" and ds["regime"].values[0].startswith("periodic")
     np.testing.assert_allclose(ds["mle_per_period"].values, mle * 60 / (86 * np.array([2000.0, 8000.0])), rtol=1e-12)
+
+
+def test_chunks_stepped_side_by_side_equal_each_chunk_alone():
+    """16 chunks on 2 devices: 8 chains per device run as the lanes of one scan, each with its own step counts."""
+    rpm = np.concatenate([np.linspace(2500.0, 3000.0, 16), np.linspace(17000.0, 17310.0, 16)])  # mixed step counts
+    kw = dict(gear=2, sweep="forward", transient=40, periods=34)
+    ds = bifurcation(rpm=rpm, chunks=16, overlap=0, **kw)
+    for c in (2, 12):  # a low-speed chunk (its own step counts) and a high-speed one
+        alone = bifurcation(rpm=rpm[2 * c : 2 * c + 2], **kw)
+        for name in ("ppv_Xm2", "rms_Xm0", "Xm2"):
+            a, b = ds[name].values[2 * c : 2 * c + 2], alone[name].values
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9 * float(np.abs(b).max()), err_msg=name)

@@ -120,6 +120,11 @@ def lane_points(model: Model, param, n_record, samples, coefficients, x, y_start
     return out, rec.final_state.T, rec.final_time * rate, rec.finite
 
 
+# Chains are stepped side by side from this many lanes on: below it the lane engine's batch step costs more than
+# the chains' single-lane steps one after another (2 lanes: 3.2-4.9 us per lane-step against 1.7 alone; 8: 0.9-1.2)
+MERGED_CHAIN_LANES = 8
+
+
 def _state_like(model: Model):
     """Zeros of the state's shape (a continuation's 'previous state' before its first point)."""
     shape = jax.eval_shape(lambda: model.initial_state(model.prepare(model.arrays()))).shape
@@ -161,9 +166,11 @@ def _independent(model, param, n_record, samples, lyapunov, parts):
 def _continuation(model, param, n_record, samples, lyapunov, xs, steps, transient):
     """One device's chains of continuation: xs leaves (chains, L, lanes); steps, transient (chains, L).
 
-    The chains run one after another (each chain has its own loop bounds); a chain is a
-    lax.scan along the sweep axis, with the lanes of one position (the other axis: same speed,
-    hence the same steps and transient) vmapped.
+    A chain is a lax.scan along the sweep axis, with the lanes of one position (the other axis:
+    same speed, hence the same steps and transient) stepped together. In the lane engine the
+    device's chains (directions, chunks) run side by side as lanes of one scan when they make at
+    least `MERGED_CHAIN_LANES` lanes, each lane with its own bounds (a ragged batch); otherwise, and
+    without a lane form, they run one after another.
     """
     zero = _state_like(model)
     coefficients = lane_coefficients(model, param)
@@ -190,7 +197,16 @@ def _continuation(model, param, n_record, samples, lyapunov, xs, steps, transien
         init = (jnp.zeros((lanes,) + zero.shape), jnp.zeros(lanes), jnp.ones(lanes, bool), jnp.array(True))
         return jax.lax.scan(step, init, (xc, nc, tc))[1]
 
-    return jax.lax.map(chain, (xs, steps, transient))
+    n_chains, length, lanes = jax.tree_util.tree_leaves(xs)[0].shape[:3]
+    if coefficients is None or n_chains == 1 or n_chains * lanes < MERGED_CHAIN_LANES:
+        return jax.lax.map(chain, (xs, steps, transient))
+    # the lane engine steps every chain of the device side by side, as lanes of one chain: each lane keeps
+    # its own position's bounds (ragged), so a chain's numbers are those it has when it runs alone
+    merge = lambda a: jnp.swapaxes(a, 0, 1).reshape((length, n_chains * lanes) + a.shape[3:])  # noqa: E731
+    widen = lambda a: jnp.repeat(a.T, lanes, axis=1)  # noqa: E731  (chains, L) -> (L, chains * lanes)
+    merged = chain((jax.tree_util.tree_map(merge, xs), widen(steps), widen(transient)))
+    split = lambda a: jnp.swapaxes(a.reshape((length, n_chains, lanes) + a.shape[2:]), 0, 1)  # noqa: E731
+    return jax.tree_util.tree_map(split, merged)
 
 
 def _as_dict(res: PointResult) -> dict[str, np.ndarray]:
