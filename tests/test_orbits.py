@@ -136,8 +136,7 @@ def test_a_twenty_dof_orbit_is_the_attractor_of_the_sweep_with_the_monodromy_of_
     ds = jg.bifurcation(model, rpm=[rpm], sweep="independent", lyapunov=True)
     rec = integrate.record(model.vector_field, args, jnp.asarray(orbit.state), 0.0, T, steps, z, observe=model.observe)
     cycle = np.asarray(rec.poincare)[:, 0]
-    # a brute-force transient reaches it at the rate of its slowest mode, the vehicle's speed settling to its load
-    # (~7.8 1/s; removed from the multipliers with the rigid mode, as for the exponents): to 1e-4 after the sweep's
+    # a brute-force transient reaches it slowly (~7.8 1/s, measured; docs/continuation.md): to 1e-4 after the sweep's
     # 0.1 s, to rounding after 2.1 s (440 revolutions)
     samples = ds["Xm2"].values.ravel()
     assert min(np.max(np.abs(samples - np.resize(np.roll(cycle, -k), samples.size))) for k in range(z)) < 1e-4
