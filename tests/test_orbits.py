@@ -151,3 +151,24 @@ def test_a_twenty_dof_orbit_is_the_attractor_of_the_sweep_with_the_monodromy_of_
                                    atol=1e-6 * float(jnp.abs(fd / (2 * eps)).max()))
     floquet = np.log(np.abs(orbit.multipliers[0])) / (z * T)
     assert float(ds["mle"].values.ravel()[0]) < floquet + 15.0  # finite-time scatter of the exponent: ~10 1/s
+
+
+def test_the_continuation_command_on_the_transmission_and_its_refusals(tmp_path, capsys):
+    from jaxgear.cli import main
+
+    out = tmp_path / "b.nc"
+    assert main(["continuation", "--gear", "2", "--param", "rpm", "--values", "17000:16950:2", "--period", "34",
+                 "--out", str(out)]) == 0
+    import xarray as xr
+
+    with xr.open_dataset(out) as ds:
+        assert ds.attrs["param"] == "rpm" and ds.attrs["periods"] == 34 and ds["stable"].values.all()
+        assert ds["rpm"].values.min() >= 16950 and ds.sizes["point"] >= 2
+    for bad, word in ((["--values", "17000:17000"], "different"), (["--values", "17000:16950", "--period", "0"],
+                      "--period"), (["--values", "a:b"], "numbers"), (["--values", "17000:16950", "--param", "nope"],
+                      "unknown parameter")):
+        capsys.readouterr()
+        args = ["continuation", "--gear", "2", "--param", "rpm", *bad, "--out", str(tmp_path / "x.nc")]
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert word in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
