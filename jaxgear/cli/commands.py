@@ -300,11 +300,12 @@ def continuation_command(
         raise ParameterError(f"--values {values!r}: N must be 2 to {MAX_AXIS_POINTS}")
     if period < 1 or max_points < 2 or sweep_points < 0:
         raise ParameterError("--period must be >= 1, --max-points >= 2 and --sweep-points >= 0")
-    name = "rpm" if param == "rpm" and m.speed_axis is not None else param
+    speed = param == "rpm" and m.speed_axis is not None
+    axis = m.speed_axis if speed else param
     with _writing({"--out": out, "--plot": plot}, [config, _model_file(model)], overwrite=overwrite,
                   kinds={"--out": NC, "--plot": FIG}):
-        ds = follow_branch(m, m.speed_axis if name == "rpm" else name, a, b, periods=period, steps=steps,
-                           transient=transient_periods, ds=min(0.1, 1.0 / n), max_points=max_points)
+        ds = follow_branch(m, axis, a, b, periods=period, steps=steps, transient=transient_periods,
+                           ds=min(0.1, 1.0 / n), max_points=max_points)
         write_netcdf(ds, out)
         found = [f"{lab} at {v:.6g}" for lab, v in zip(ds["bifurcation"].values, ds[ds.attrs["param"]].values) if lab]
         typer.echo(f"{ds.sizes['point']} orbits; {', '.join(found) or 'no bifurcation'}; "
@@ -316,8 +317,8 @@ def continuation_command(
             if sweep_points:
                 import numpy as np
 
-                axis = np.linspace(min(a, b), max(a, b), sweep_points)
-                kw = dict(rpm=axis) if name == "rpm" else dict(param=name, values=axis)
+                grid = np.linspace(min(a, b), max(a, b), sweep_points)
+                kw = dict(rpm=grid) if speed else dict(param=axis, values=grid)
                 sweep = run(m, sweep="both", steps=steps, **kw)
             branch_figure(ds, plot, sweep=sweep)
             typer.echo(f"wrote {plot}")

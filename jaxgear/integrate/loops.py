@@ -39,8 +39,9 @@ __all__ = ["advance", "record", "Record", "moments", "switched"]
 
 
 def _hold(go, new, old):
-    """`new` where `go` (per lane, the last axis), else `old`: a lane past its own step count keeps its carry."""
-    return jax.tree_util.tree_map(lambda a, b: jnp.where(go, a, b), new, old)
+    """`new` where `go` (L,), else `old`, for every leaf with a trailing lane axis: a lane past its own step
+    count keeps its carry (leaves without a lane axis, e.g. an empty tangent, are the same in every lane)."""
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(go, a, b) if a.shape[-1:] == go.shape else a, new, old)
 
 
 def advance(f: Callable, args, y, t0, h, n, solver_name: str = "rk4"):
@@ -130,15 +131,7 @@ def record(f: Callable, args, y, t0, period, steps, n_periods: int, *, observe: 
 
         def body(i, c):
             new = step(i, c)
-            if not ragged:
-                return new
-            # the per-lane carries; buf (no series in a ragged batch) never changes, v is () without a tangent
-            held = (0, 1, 2, 3, 5, 6) if with_tangent else (0, 1, 2, 3, 6)
-            kept = _hold(i < steps, tuple(new[j] for j in held), tuple(c[j] for j in held))
-            out = list(new)
-            for j, a in zip(held, kept):
-                out[j] = a
-            return tuple(out)
+            return _hold(i < steps, new, c) if ragged else new
 
         def step(i, c):
             y, state, stats, ok, buf, v, before = c

@@ -44,20 +44,19 @@ def _pooled(pool, B, head, tail, costs, tries: int = 64):
     less than its points alone; for every k (at most `tries` of them, evenly spread)."""
     out = []
     for k in np.unique(np.linspace(0, pool.size, min(tries, pool.size + 1)).astype(int)):
-        rest = pool[k:]
-        wide = [rest[s : s + B] for s in range(0, rest.size, B)]
+        wide = [pool[s : s + B] for s in range(k, pool.size, B)]
+        alone = pool[:k]
         if wide and wide[-1].size < B and _unit(B, wide[-1], head, tail, costs) >= (head + tail)[wide[-1]].sum():
-            wide = wide[:-1]
-        taken = np.concatenate(wide) if wide else np.zeros(0, int)
-        out.append((wide, [pool[s : s + 1] for s in range(pool.size) if not np.isin(pool[s], taken)]))
+            alone = np.concatenate([alone, wide.pop()])
+        out.append((wide, [alone[s : s + 1] for s in range(alone.size)]))
     return out
 
 
-def layout(order, head, tail, batch_size, n_dev, costs: dict = LANE_COST, ragged: bool = False, steps=None):
+def layout(order, steps, head, tail, batch_size, n_dev, costs: dict = LANE_COST, ragged: bool = False):
     """Batches: (B, wide batches of B lanes, single points), the quickest of those tried.
 
-    `head`, `tail`: each point's steps in its transient and in its record. For each width B
-    (powers of two from WIDE_LANES up to `batch_size`) a group of equal step counts (`steps`)
+    `steps`: each point's steps per period; `head`, `tail`: its steps in its transient and in its
+    record. For each width B (powers of two from WIDE_LANES up to `batch_size`) a group of equal step counts
     fills wide batches, a remainder of at least half a batch is padded into one more; with
     `ragged` (an engine that runs each lane to its own counts), the points left over are cut
     into ragged batches (longest first, `_pooled`) where that costs less than running them
@@ -131,13 +130,14 @@ def plan(steps, transient, n_record, batch_size, n_dev, costs: dict = LANE_COST,
     own point's bounds (the engine runs a batch to its longest and holds the lanes that are
     done), so a point's numbers do not depend on the layout; without `ragged` only equal steps
     per period share a batch. A device with fewer batches of a width than another is padded
-    with batches that set up the cheapest point and take no step (0 steps per period), discarded. Wide batches run on every device at once:
-    the programs hold no batched LAPACK call (`integrate.linalg`), which is what deadlocked
-    XLA's CPU pool when two devices of one process ran them together.
+    with batches that set up the cheapest point and take no step (0 steps per period), discarded.
+    Wide batches run on every device at once: the programs hold no batched LAPACK call
+    (`integrate.linalg`), which is what deadlocked XLA's CPU pool when two devices of one
+    process ran them together.
     """
     order = np.lexsort((-transient, -steps))  # by steps per period, then transient: similar batches
     head, tail = steps * transient, steps * n_record
-    B, wide, single = layout(order, head, tail, int(batch_size), n_dev, costs, ragged, steps)
+    B, wide, single = layout(order, steps, head, tail, int(batch_size), n_dev, costs, ragged)
     out = []
     load = np.zeros(n_dev)
     for width, members in ((B, wide), (1, single)):

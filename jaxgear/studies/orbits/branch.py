@@ -106,9 +106,13 @@ class _Point:
         self.mu = multipliers(M, frame.Pi, frame.Q)
 
 
+def _is_complex(mu):
+    return np.abs(mu.imag) > 1e-9 * np.maximum(np.abs(mu), 1e-300)
+
+
 def _tests(p: _Point, margins):
     mu = p.mu
-    complex_upper = mu[(np.abs(mu.imag) > 1e-9 * np.maximum(np.abs(mu), 1e-300)) & (mu.imag > 0)]
+    complex_upper = mu[_is_complex(mu) & (mu.imag > 0)]
     return {
         "fold": p.tangent[-1],
         "period-doubling": float(np.real(np.prod(mu + 1.0))),
@@ -130,8 +134,8 @@ def follow_branch(model: Model, name: str, start: float, stop: float, *, periods
     found in. The branch ends where the parameter leaves [start, stop],
     after `max_points`, or where the corrector fails at `ds_min` (the reason is in
     `attrs['stop_reason']`). Returns a Dataset along `point`: the parameter, `arclength`,
-    `section_state` (the state at t = 0 mod N T), `ppv_*`/`rms_*` of each observable, `multiplier_abs`/`multiplier_angle` (sorted by
-    modulus), `stable`, `bifurcation` (a label of `LABELS` or empty) and the corrector's
+    `section_state` (the state at t = 0 mod N T), `ppv_*`/`rms_*` of each observable,
+    `multiplier_abs`/`multiplier_angle` (sorted by modulus), `stable`, `bifurcation` (a label of `LABELS` or empty) and the corrector's
     `iterations` and `residual`.
     """
     name = model.check_axis(name)
@@ -209,8 +213,8 @@ def follow_branch(model: Model, name: str, start: float, stop: float, *, periods
         if not found and h > 4 * ds_min and (new.tangent @ base.tangent < 0.8 or _ppv_change(meas[-1], new_meas) > 0.25):
             h *= 0.5  # the branch turns or its amplitude changes too fast for this step (or it jumped branches)
             continue
-        located = [_locate(correct, base, h, label, key, measures, (new, new_meas), locate_tol) + (label,)
-                   for label, key in found]
+        located = [_locate(correct, (base, meas[-1]), h, label, key, measures, (new, new_meas), locate_tol)
+                   + (label,) for label, key in found]
         if located:  # the nearest event first; the step from there on is taken anew
             q, q_meas, hq, label = min(located, key=lambda e: e[2])
             points.append(q)
@@ -256,11 +260,12 @@ def _events(a: _Point, b: _Point, ga, gb):
 
 
 def _n_complex(mu):
-    return int(np.sum(np.abs(mu.imag) > 1e-9 * np.maximum(np.abs(mu), 1e-300)))
+    return int(np.sum(_is_complex(mu)))
 
 
-def _locate(correct, base: _Point, h, label, key, measures, end, rtol: float = 1e-6, max_iter: int = 40):
-    """(point, measures, arclength from base) just past the zero of test `label` between base and `end` (at h).
+def _locate(correct, start, h, label, key, measures, end, rtol: float = 1e-6, max_iter: int = 40):
+    """(point, measures, arclength from base) just past the zero of test `label` between `start` = (base, its
+    measures) and `end` = (point, measures) at arclength h.
 
     Bisection in the arclength of the step; the point returned lies on `end`'s side of the
     zero (within `rtol` h of it), so the next step does not see the same change again.
@@ -269,7 +274,8 @@ def _locate(correct, base: _Point, h, label, key, measures, end, rtol: float = 1
         value = _tests(p, g)[label]
         return float(value[key]) if key is not None else float(value)
 
-    f_lo = test(base, measures(base)[3])
+    base = start[0]
+    f_lo = test(base, start[1][3])
     lo, hi = 0.0, h
     past = (end[0], end[1], h)
     for _ in range(max_iter):
