@@ -49,6 +49,9 @@ _CHOICES = {
     "deadzone": ("exact", "smooth"),
     "load_torque_model": ("balanced", "given"),
     "gate_damping": (False, True),
+    "ste_rate_damping": (True, False),
+    "ste_meshes": ("all", "gear-ratio"),
+    "mesh_frequency_model": ("angular", "eq3_literal"),
 }
 
 
@@ -303,6 +306,10 @@ class Params(ParameterSet):
     mesh_damping_model: str = _static("ratio", "'ratio' (zeta), 'table_x1000' (Table 1 read as N s/mm) or 'table_literal'")
     mesh_inertia: str = _static("pinion", "inertia of p_n in m_e: 'pinion' or 'pinion+sleeve' (Appendix)")
     gate_damping: bool = _static(False, "apply mesh damping only while teeth are in contact")
+    ste_rate_damping: bool = _static(True, "mesh damping on xdot_m = G qdot - edot (True) or on G qdot alone (False)")
+    ste_meshes: str = _static("all", "meshes carrying the STE: 'all' or 'gear-ratio' (none on the final drive)")
+    mesh_frequency_model: str = _static("angular", "'angular' w_h = 2 pi z N/60 (MODEL.md) or 'eq3_literal' "
+                                        "w_h = z N/60 rad/s (the paper's Eq. 3)")
     deadzone: str = _static("exact", "backlash dead zone: 'exact' piecewise-linear or 'smooth' (for gradients)")
     load_torque_model: str = _static("balanced", "'balanced' T_load = T_m/rho_v (constant speed) or 'given'")
 

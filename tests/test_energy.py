@@ -56,10 +56,11 @@ def test_undamped_energy_with_impacts_drifts_only_at_integrator_accuracy():
     assert np.max(np.abs(H - H[0])) < 1e-4 * (H[0] - H_eq)
 
 
-@pytest.mark.parametrize("gate", [False, True])
-def test_power_balance_with_damping_and_parametric_excitation(gate):
-    """H(t) - H(0) = integral of dH/dt (dissipation and excitation), through impacts."""
-    p = jg.Params(gate_damping=gate)
+@pytest.mark.parametrize("reading", [dict(gate_damping=False), dict(gate_damping=True),
+                                     dict(ste_rate_damping=False, ste_meshes="gear-ratio")])
+def test_power_balance_with_damping_and_parametric_excitation(reading):
+    """H(t) - H(0) = integral of dH/dt (dissipation and excitation), through impacts; for each reading of the paper."""
+    p = jg.Params(**reading)
     gear, rpm = 2, 4246.0
     m = twospeed.assemble(p, gear, rpm)
     y0 = twospeed.static_equilibrium(m)

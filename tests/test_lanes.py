@@ -16,6 +16,9 @@ L = 16
 # every kind of forcing the lane form shifts or adds: offsets, harmonics, a smooth gated dead zone
 RICH = jg.Params(tvms_phase=0.7, ste_phase=-1.1, tvms_harmonics=np.array([[0.02, -0.01], [0.005, 0.003]]),
                  ste_harmonics=np.array([[3e-6, 1e-6]]), deadzone="smooth", deadzone_width=0.05, gate_damping=True)
+# the other readings of the paper (docs/validation.md, the interpretation study)
+READINGS = jg.Params(ste_rate_damping=False, ste_meshes="gear-ratio", mesh_frequency_model="eq3_literal",
+                     ste_harmonics=np.array([[3e-6, 1e-6]]))
 
 
 def _batch(model, names, values):
@@ -30,6 +33,7 @@ def _batch(model, names, values):
     (jg.Params(), ("rpm", "bearing_stiffness")),
     (RICH, ("rpm", "tyre_stiffness", "bearing_damping")),
     (jg.Params(), ("rpm", "ste_amplitude", "mesh_stiffness_2")),
+    (READINGS, ("rpm", "ste_amplitude")),
 ])
 def test_lane_field_and_observables_equal_the_point_ones(params, swept):
     model = jg.TwoSpeed(params, gear=2)

@@ -7,7 +7,7 @@ import pytest
 from jaxgear import GearPair, GearPairParams
 from jaxgear.models.gear_pair import non_impact_amplitude
 from jaxgear.params import ParameterError
-from jaxgear.studies.orbits import ShootingFailed, follow_branch, shoot
+from jaxgear.studies.orbits import ShootingFailed, doubled_orbit, follow_branch, period_map, settle, shoot
 from jaxgear.studies.sweep import bifurcation
 
 # the softening pair of tests/test_pair.py: the sweeps disagree in a band below resonance
@@ -93,6 +93,44 @@ def test_the_branch_grazes_where_the_linear_amplitude_reaches_the_load_and_folds
     step = grid[1] - grid[0]
     assert folds[1] - step <= jump_up <= folds[1], (jump_up, folds)
     assert folds[0] <= jump_down <= folds[0] + step, (jump_down, folds)
+
+
+def test_a_period_doubling_switches_onto_the_period_two_branch_born_there():
+    """The pair with F_a = 0.2 and a smooth dead zone: its period-1 orbit doubles near W = 1.8; the period-2 orbits
+    found from there obey the flip normal form, and the branch they start is the brute-force attractor."""
+    model = GearPair(GearPairParams(force_amplitude=0.2, deadzone="smooth", deadzone_width=0.1))
+    one = follow_branch(model, "frequency", 2.0, 1.2, ds=0.02, ds_max=0.05)
+    labels = list(one["bifurcation"].values)
+    i = labels.index("period-doubling")
+    w_pd = float(one["frequency"].values[i])
+    assert 1.75 < w_pd < 1.85 and not one["stable"].values[i + 1]  # the period-1 orbit is unstable below
+    orbits = [doubled_orbit(model, one, amplitude=a) for a in (2e-2, 1e-2)]
+    offsets = np.array([o.value - w_pd for o in orbits])
+    assert np.all(offsets < 0)  # born on the side where the period-1 orbit is unstable: supercritical
+    assert 3.6 < offsets[0] / offsets[1] < 4.4  # lam - lam* = kappa a^2
+    # the leading multiplier leaves +1 (the square of the -1 at lam*) as a^2 too
+    gaps = np.array([1 - abs(o.multipliers[0]) for o in orbits])
+    assert np.all(gaps > 0) and 3.6 < gaps[0] / gaps[1] < 4.4
+    for o, a in zip(orbits, (2e-2, 1e-2)):
+        assert o.periods == 2 and o.residual < 1e-10 and o.stable
+        # a genuine period-2 orbit: one period takes it across the doubled orbit, about 2 a of its size away
+        step = np.linalg.norm(np.asarray(period_map(model, "frequency", 1, STEPS, o.state, o.value)) - o.state)
+        assert 1.6 < step / (a * np.linalg.norm(one["section_state"].values[i])) < 2.4
+    two = follow_branch(model, "frequency", orbits[1].value, 1.2, periods=2, y0=orbits[1].state, ds=0.01,
+                        ds_max=0.05)
+    k = int(np.argmin(np.abs(two["frequency"].values - 1.7)))
+    w = float(two["frequency"].values[k])
+    assert two["stable"].values[k]
+    y = settle(model, "frequency", w, STEPS, transient=600)
+    images = [two["section_state"].values[k], np.asarray(period_map(model, "frequency", 1, STEPS,
+                                                                     two["section_state"].values[k], w))]
+    assert min(np.max(np.abs(y - im)) for im in images) < 1e-6
+    with pytest.raises(ParameterError, match="is not a period doubling"):
+        doubled_orbit(model, one, point=0)
+    # the exact dead zone's doubling sits at a corner of the map: refused, not guessed
+    exact = follow_branch(GearPair(GearPairParams(force_amplitude=0.2)), "frequency", 2.0, 1.2, ds=0.02, ds_max=0.05)
+    with pytest.raises(ShootingFailed, match="flip normal form"):
+        doubled_orbit(GearPair(GearPairParams(force_amplitude=0.2)), exact, amplitude=1e-2)
 
 
 def test_the_continuation_command(tmp_path):

@@ -100,6 +100,8 @@ def check_gear(gear) -> int:
     return int(gear)
 
 
+# Mesh phase per tooth passing (rad): 2 pi, or 1 as the paper's Eq. 3 writes w = Omega z / 60 (MODEL.md Sec. 9 item 1).
+_MESH_CYCLE = {"angular": 2.0 * np.pi, "eq3_literal": 1.0}
 MAX_RPM = 1e6  # an input speed above this is not a gearbox's (and its mesh phase would overflow the record)
 
 
@@ -151,6 +153,7 @@ class TwoSpeedArrays(eqx.Module):
     ste_amplitude: Float[Array, ""]
     ste_phase: Float[Array, ""]
     ste_harmonics: Float[Array, "h 2"]
+    ste_mask: Float[Array, " 2"]  # 1 where the mesh carries the STE (`ste_meshes`)
     backlash: Float[Array, ""]  # m
     deadzone_width: Float[Array, ""]
     motor_torque: Float[Array, ""]  # N m
@@ -160,6 +163,7 @@ class TwoSpeedArrays(eqx.Module):
     radius: Float[Array, " 20"]  # r_k of each coordinate's body (1 for translations), m
     smooth: bool = eqx.field(static=True)
     gate_damping: bool = eqx.field(static=True)
+    ste_rate_damping: bool = eqx.field(static=True)
     operators: Operators | None = None
 
     @property
@@ -332,7 +336,7 @@ def assemble(p: Params, gear: int, rpm) -> TwoSpeedArrays:
         table = _TABLE_DAMPING[p.mesh_damping_model]
         c_m = jnp.array([table[n - 1], table[2]])
 
-    w_hn = 2.0 * jnp.pi * c["pinion_teeth_n"] * f64(rpm) / 60.0
+    w_hn = _MESH_CYCLE[p.mesh_frequency_model] * c["pinion_teeth_n"] * f64(rpm) / 60.0
     w_h0 = w_hn * c["pinion_teeth_0"] / c["gear_teeth_n"]  # exact tooth kinematics
 
     ratio_n = c["pinion_radius_n"] / c["gear_radius_n"]
@@ -370,6 +374,7 @@ def assemble(p: Params, gear: int, rpm) -> TwoSpeedArrays:
         ste_amplitude=f64(p.ste_amplitude),
         ste_phase=f64(p.ste_phase),
         ste_harmonics=jnp.asarray(p.ste_harmonics, dtype=jnp.float64).reshape(-1, 2),
+        ste_mask=jnp.array([1.0, 1.0 if p.ste_meshes == "all" else 0.0]),
         backlash=f64(p.backlash),
         deadzone_width=f64(p.deadzone_width),
         motor_torque=f64(p.motor_torque),
@@ -379,6 +384,7 @@ def assemble(p: Params, gear: int, rpm) -> TwoSpeedArrays:
         radius=radius,
         smooth=p.deadzone == "smooth",
         gate_damping=bool(p.gate_damping),
+        ste_rate_damping=bool(p.ste_rate_damping),
     )
 
 
@@ -398,10 +404,12 @@ def mesh_forces(phase, phase_rate, q, qdot, m: TwoSpeedArrays) -> MeshState:
     """Line-of-action kinematics and mesh forces at mesh phases `phase` (2,) rad turning at `phase_rate` rad/s."""
     k, kdot = excitation.tvms(phase, phase_rate, m.mesh_stiffness, m.tvms_ratio, m.tvms_phase, m.tvms_harmonics)
     e, edot = excitation.ste(phase, phase_rate, m.ste_mean, m.ste_amplitude, m.ste_phase, m.ste_harmonics)
+    e, edot = m.ste_mask * e, m.ste_mask * edot
     x = m.G @ q - e
     xdot = m.G @ qdot - edot
+    damped = xdot if m.ste_rate_damping else m.G @ qdot
     force = mesh.mesh_force(
-        x, xdot, k, m.mesh_damping, m.backlash, smooth=m.smooth, width=m.deadzone_width, gate=m.gate_damping
+        x, damped, k, m.mesh_damping, m.backlash, smooth=m.smooth, width=m.deadzone_width, gate=m.gate_damping
     )
     return MeshState(x, xdot, k, kdot, e, edot, force)
 
@@ -579,9 +587,9 @@ def scaled_tangent(v, m: TwoSpeedArrays):
 
 
 def mesh_period(params: Params, gear: int, rpm) -> np.ndarray:
-    """T_hn = 60 / (z_pn N_p) (s), host side (rpm may be an array)."""
+    """T_hn = 2 pi / w_hn = 60 / (z_pn N_p) (s; 2 pi times that with `mesh_frequency_model='eq3_literal'`), host side."""
     z = getattr(params, f"pinion_teeth_{check_gear(gear)}")
-    return 60.0 / (z * np.asarray(rpm, dtype=float))
+    return 2.0 * np.pi / float(_MESH_CYCLE[params.mesh_frequency_model]) * 60.0 / (z * np.asarray(rpm, dtype=float))
 
 
 class TwoSpeed(Model):

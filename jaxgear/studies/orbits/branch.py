@@ -26,8 +26,9 @@ by bisection in ds along the step (to 1e-6 of it) and inserted as a point of its
 * `branch-point` (a real multiplier through +1 where the branch does not fold: a pitchfork or
   transcritical point, where another branch of orbits crosses): det(Pi M - I), prod(mu - 1);
 * `grazing` (the orbit touches a contact boundary; the non-smooth bifurcation where impacts
-  start): the minimum over the orbit of each of the model's contact margins
-  (`Model.contact_margins`), taken over every step with the Hermite extrema of `integrate.record`.
+  start, or a period of the orbit that loses contact where the others keep it): the minimum over
+  each forcing period of the orbit of each of the model's contact margins (`Model.contact_margins`),
+  taken over every step with the Hermite extrema of `integrate.record`.
 """
 
 from __future__ import annotations
@@ -52,16 +53,25 @@ LABELS = ("fold", "period-doubling", "neimark-sacker", "branch-point", "grazing"
 @partial(jax.jit, static_argnums=(1, 2, 3))
 def orbit_measures(model: Model, name: str, periods: int, steps: int, y, value):
     """Over the orbit from y (one stretch of `periods` periods): (max, min, mean square) of the observables
-    and the minimum of each contact margin (() when the model has none)."""
+    and the minimum of each contact margin in each period, (periods, g) ((periods, 0) when the model has none).
+
+    Per period, not over the whole orbit: an orbit of N forcing periods can lose contact in some
+    of them and not in others, and a period whose minimum reaches the boundary is a grazing
+    even where another period's minimum is deeper (the 1st gear's 77-period orbits do this).
+    """
     m, args = _point(model, name, value)
     T = m.period(args)
     rec = integrate.record(m.vector_field, args, y, 0.0, T, steps, periods, observe=m.observe,
                            rate_factor=m.rate_factor(args))
-    margins = jnp.zeros(0)
-    if m.contact_margins(0.0, y, args) is not None:
-        g = integrate.record(m.vector_field, args, y, 0.0, T, steps, periods,
+    if m.contact_margins(0.0, y, args) is None:
+        return rec.moments.maximum, rec.moments.minimum, rec.moments.mean_square, jnp.zeros((periods, 0))
+
+    def one_period(state, p):
+        g = integrate.record(m.vector_field, args, state, p * T, T, steps, 1,
                              observe=lambda t, y, a: m.contact_margins(t, y, a))
-        margins = g.moments.minimum
+        return g.final_state, g.moments.minimum
+
+    _, margins = jax.lax.scan(one_period, y, jnp.arange(periods))
     return rec.moments.maximum, rec.moments.minimum, rec.moments.mean_square, margins
 
 
@@ -118,7 +128,7 @@ def _tests(p: _Point, margins):
         "period-doubling": float(np.real(np.prod(mu + 1.0))),
         "neimark-sacker": float(np.prod(np.abs(complex_upper) ** 2 - 1.0)) if complex_upper.size else 1.0,
         "branch-point": float(np.real(np.prod(mu - 1.0))),
-        "grazing": margins,
+        "grazing": np.ravel(margins),
     }
 
 
@@ -209,12 +219,19 @@ def follow_branch(model: Model, name: str, start: float, stop: float, *, periods
                 break
             continue
         new_meas = measures(new)
-        found = _events(base, new, meas[-1][3], new_meas[3]) if locate else []
-        if not found and h > 4 * ds_min and (new.tangent @ base.tangent < 0.8 or _ppv_change(meas[-1], new_meas) > 0.25):
+        if h > 4 * ds_min and (new.tangent @ base.tangent < 0.8 or _ppv_change(meas[-1], new_meas) > 0.25):
             h *= 0.5  # the branch turns or its amplitude changes too fast for this step (or it jumped branches)
             continue
+        found = _events(base, new, meas[-1][3], new_meas[3]) if locate else []
         located = [_locate(correct, (base, meas[-1]), h, label, key, measures, (new, new_meas), locate_tol)
                    + (label,) for label, key in found]
+        if any(e[0] is None for e in located):
+            h *= 0.5  # a test function jumps inside the step: the corrector changed branches, not a crossing
+            if h < ds_min:
+                reason = (f"corrector changed branches at every step down to ds_min = {ds_min:g} at {name} = "
+                          f"{base.lam:.6g}: the orbit is lost (a jump nearby)")
+                break
+            continue
         if located:  # the nearest event first; the step from there on is taken anew
             q, q_meas, hq, label = min(located, key=lambda e: e[2])
             points.append(q)
@@ -253,7 +270,8 @@ def _events(a: _Point, b: _Point, ga, gb):
             if label == "branch-point" and np.sign(ta["fold"]) != np.sign(tb["fold"]):
                 continue  # the multiplier through +1 of a fold
             out.append((label, None))
-    for k in range(np.size(ga)):
+    ga, gb = np.ravel(ga), np.ravel(gb)  # (period, margin) flattened: the key names both
+    for k in range(ga.size):
         if np.sign(ga[k]) != np.sign(gb[k]):
             out.append(("grazing", k))
     return out
@@ -268,14 +286,19 @@ def _locate(correct, start, h, label, key, measures, end, rtol: float = 1e-6, ma
     measures) and `end` = (point, measures) at arclength h.
 
     Bisection in the arclength of the step; the point returned lies on `end`'s side of the
-    zero (within `rtol` h of it), so the next step does not see the same change again.
+    zero (within `rtol` h of it), so the next step does not see the same change again. Where
+    a contact margin does not shrink to its zero as the bracket does, the corrector moved to
+    another branch inside the step (a jump, not a crossing) and the point is None: a margin is
+    continuous along a branch even where the map is not smooth, unlike the multipliers, which
+    may jump through -1 or +1 at a corner of the map (a non-smooth bifurcation, located as such).
     """
     def test(p, g):
         value = _tests(p, g)[label]
         return float(value[key]) if key is not None else float(value)
 
     base = start[0]
-    f_lo = test(base, start[1][3])
+    f_lo = f_start = test(base, start[1][3])
+    f_hi = f_end = test(end[0], end[1][3])
     lo, hi = 0.0, h
     past = (end[0], end[1], h)
     for _ in range(max_iter):
@@ -290,7 +313,11 @@ def _locate(correct, start, h, label, key, measures, end, rtol: float = 1e-6, ma
         if np.sign(f_mid) == np.sign(f_lo):
             lo, f_lo = mid, f_mid
         else:
-            hi, past = mid, (p, g, mid)
+            hi, past, f_hi = mid, (p, g, mid), f_mid
+    # a continuous margin is within a bracket width's slope of its zero; 5 % of its change across the step
+    # separates that from a jump (measured at one, 1st gear near 12580 rpm: 0.23 left of a change of 1.95)
+    if label == "grazing" and hi - lo < rtol * h and abs(f_hi) > 0.05 * abs(f_end - f_start):
+        return None, None, None
     return past
 
 
@@ -318,7 +345,9 @@ def _dataset(model, name, periods, steps, points, meas, arclength, labels, reaso
         data[f"min_{obs}"] = ("point", mn)
         data[f"rms_{obs}"] = ("point", np.sqrt(np.array([m[2][j] for m in meas])))
     if meas[0][3].size:
-        data["contact_margin_min"] = (("point", "margin"), np.stack([m[3] for m in meas]))
+        per_period = np.stack([m[3] for m in meas])  # (point, period, margin)
+        data["contact_margin_min"] = (("point", "margin"), per_period.min(axis=1))
+        data["contact_lost_periods"] = (("point", "margin"), (per_period < 0).sum(axis=1))
     ds = xr.Dataset(data, coords={"point": np.arange(len(points)), "state_name": ("state", list(model.state_names))})
     ds.attrs.update(model=model.name, param=name, periods=int(periods), steps=int(steps), start=start, stop=stop,
                     stop_reason=reason, n_bifurcations=int(sum(bool(s) for s in labels)))
