@@ -142,19 +142,20 @@ def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | None = None) -> Path:
+def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | None = None,
+                  more: tuple | list = ()) -> Path:
     """A continued branch of periodic orbits: PPV of each observable against the parameter.
 
     Stable parts solid, unstable dashed, bifurcation points marked and labelled; a brute-force
     sweep (`bifurcation(..., sweep='both')`) of the same axis, if given, drawn beneath as dots
     (forward blue, backward red), so the branch shows where the jumps of the sweeps come from.
+    `more`: other branches of the same axis (the period-2N branch born at a period doubling),
+    each in a colour of its own, styled the same way.
     """
     param = branch.attrs["param"]
     names = [v[len("ppv_"):] for v in branch.data_vars if v.startswith("ppv_")]
     fig, axes = plt.subplots(len(names), 1, figsize=(8, 3.6 * len(names)), sharex=True, squeeze=False,
                              constrained_layout=True)
-    x = branch[param].values
-    stable = branch["stable"].values
     marks = {"fold": ("o", "C2"), "period-doubling": ("s", "C1"), "neimark-sacker": ("D", "C4"),
              "branch-point": ("v", "C6"), "grazing": ("^", "C5")}
     for row, name in enumerate(names):
@@ -167,16 +168,23 @@ def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | N
                 y = ppv.isel(direction=d) if "direction" in ppv.dims else ppv
                 ax.plot(sweep[axis].values, np.ravel(y.values), ".", ms=3, alpha=0.6,
                         color={"forward": "C0", "backward": "C3"}.get(direction, "k"), label=f"sweep {direction}")
-        y = branch[f"ppv_{name}"].values
-        for i in range(len(x) - 1):  # each segment in the style of its stability
-            style = "-" if stable[i] and stable[i + 1] else "--"
-            ax.plot(x[i : i + 2], y[i : i + 2], style, color="k", lw=1.2)
-        for label, (marker, colour) in marks.items():
-            at = branch["bifurcation"].values == label
-            if at.any():
-                ax.plot(x[at], y[at], marker, color=colour, ms=7, label=label)
-                for xi, yi in zip(x[at], y[at]):
-                    ax.annotate(f"{label} {xi:.4g}", (xi, yi), textcoords="offset points", xytext=(4, 4), fontsize=7)
+        shown = set()
+        for b, colour in zip([branch, *more], ["k", "C1", "C4", "C6", "C8"]):
+            xb, yb, sb = b[param].values, b[f"ppv_{name}"].values, b["stable"].values
+            for i in range(len(xb) - 1):  # each segment in the style of its stability
+                style = "-" if sb[i] and sb[i + 1] else "--"
+                ax.plot(xb[i : i + 2], yb[i : i + 2], style, color=colour, lw=1.2)
+            for label, (marker, mark_colour) in marks.items():
+                at = b["bifurcation"].values == label
+                if at.any():
+                    ax.plot(xb[at], yb[at], marker, color=mark_colour, ms=7,
+                            label=None if label in shown else label)
+                    shown.add(label)
+                    for xi, yi in zip(xb[at], yb[at]):
+                        ax.annotate(f"{label} {xi:.4g}", (xi, yi), textcoords="offset points", xytext=(4, 4),
+                                    fontsize=7)
+            if b is not branch:
+                ax.plot([], [], "-", color=colour, label=f"period-{b.attrs.get('periods', '?')} branch")
         ax.plot([], [], "-", color="k", label="stable orbit")
         ax.plot([], [], "--", color="k", label="unstable orbit")
         ax.set(ylabel=f"PPV {name}")

@@ -148,6 +148,20 @@ def test_the_continuation_command(tmp_path):
     assert fig.stat().st_size > 0
     assert main(["continuation", *pair, "--param", "frequency", "--values", "1.3", "--out", str(tmp_path / "x.nc")]) == 2
     assert main(["continuation", *pair, "--param", "frequency", "--values", "1.2:1.0", "--out", str(out)]) == 2  # exists
+    # the period-2 branch born at a period doubling, in a file and in the figure of its own
+    smooth = ["--model", "gear_pair", "--set", "force_amplitude=0.2", "--set", "deadzone=smooth", "--set",
+              "deadzone_width=0.1"]
+    doubled, fig2 = tmp_path / "doubled.nc", tmp_path / "doubled.png"
+    assert main(["continuation", *smooth, "--param", "frequency", "--values", "2.0:1.6", "--out",
+                 str(tmp_path / "one.nc"), "--doubled-out", str(doubled), "--plot", str(fig2)]) == 0
+    with xr.open_dataset(doubled) as ds:
+        assert ds.attrs["periods"] == 2 and ds["frequency"].values.max() < 1.7975 and ds["stable"].values.all()
+    assert fig2.stat().st_size > 0
+    # no doubling on the branch: said, and nothing written under that name
+    none = tmp_path / "none.nc"
+    assert main(["continuation", *pair, "--param", "frequency", "--values", "1.2:1.1", "--out",
+                 str(tmp_path / "b2.nc"), "--doubled-out", str(none)]) == 0
+    assert not none.exists()
 
 
 def test_a_twenty_dof_orbit_is_the_attractor_of_the_sweep_with_the_monodromy_of_the_flow():

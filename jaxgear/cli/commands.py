@@ -277,13 +277,14 @@ def continuation_command(
     steps: Optional[int] = StepsOpt,
     max_points: int = typer.Option(500, "--max-points", help="Points of the branch at most."),
     sweep_points: int = typer.Option(0, "--sweep-points", help="Also run a brute-force sweep (both directions) of this many points, drawn beneath the branch."),
+    doubled_out: Optional[Path] = typer.Option(None, "--doubled-out", help="Also follow the period-2N branch born at the branch's first period doubling and write it here (netCDF)."),
     out: Path = OutOpt,
     plot: Optional[Path] = PlotOpt,
     overwrite: bool = OverwriteOpt,
 ):
     """A branch of periodic orbits by shooting and pseudo-arclength continuation, its Floquet multipliers and bifurcations."""
     from jaxgear.io import write_netcdf
-    from jaxgear.studies.orbits import follow_branch
+    from jaxgear.studies.orbits import ShootingFailed, doubled_orbit, follow_branch
     from jaxgear.studies.sweep import bifurcation as run
 
     m = load_model(model, config, set_, gear=gear, rpm=rpm)
@@ -302,14 +303,33 @@ def continuation_command(
         raise ParameterError("--period must be >= 1, --max-points >= 2 and --sweep-points >= 0")
     speed = param == "rpm" and m.speed_axis is not None
     axis = m.speed_axis if speed else param
-    with _writing({"--out": out, "--plot": plot}, [config, _model_file(model)], overwrite=overwrite,
-                  kinds={"--out": NC, "--plot": FIG}):
+    with _writing({"--out": out, "--plot": plot, "--doubled-out": doubled_out}, [config, _model_file(model)],
+                  overwrite=overwrite, kinds={"--out": NC, "--plot": FIG, "--doubled-out": NC}):
         ds = follow_branch(m, axis, a, b, periods=period, steps=steps, transient=transient_periods,
                            ds=min(0.1, 1.0 / n), max_points=max_points)
         write_netcdf(ds, out)
         found = [f"{lab} at {v:.6g}" for lab, v in zip(ds["bifurcation"].values, ds[ds.attrs["param"]].values) if lab]
         typer.echo(f"{ds.sizes['point']} orbits; {', '.join(found) or 'no bifurcation'}; "
                    f"{ds.attrs['stop_reason']}; wrote {out}")
+        more, labels = [], [str(lab) for lab in ds["bifurcation"].values]
+        if doubled_out is not None:
+            if "period-doubling" not in labels:
+                typer.echo(f"no period doubling on the branch to switch at: {doubled_out} not written")
+            else:
+                try:
+                    born = doubled_orbit(m, ds)
+                except ShootingFailed as err:
+                    typer.echo(f"{err}: {doubled_out} not written")
+                else:
+                    at = float(ds[axis].values[labels.index("period-doubling")])
+                    stop = min(a, b) if born.value < at else max(a, b)  # on to the end of the range it is born toward
+                    ds2 = follow_branch(m, axis, born.value, stop, periods=2 * period, steps=int(ds.attrs["steps"]),
+                                        y0=born.state, ds=min(0.1, 1.0 / n), max_points=max_points)
+                    write_netcdf(ds2, doubled_out)
+                    more.append(ds2)
+                    found2 = [f"{lab} at {v:.6g}" for lab, v in zip(ds2["bifurcation"].values, ds2[axis].values) if lab]
+                    typer.echo(f"period {2 * period}, born at {axis} = {at:.6g}: {ds2.sizes['point']} orbits; "
+                               f"{', '.join(found2) or 'no bifurcation'}; {ds2.attrs['stop_reason']}; wrote {doubled_out}")
         if plot is not None and _leader():
             from jaxgear.plot import branch_figure
 
@@ -320,7 +340,7 @@ def continuation_command(
                 grid = np.linspace(min(a, b), max(a, b), sweep_points)
                 kw = dict(rpm=grid) if speed else dict(param=axis, values=grid)
                 sweep = run(m, sweep="both", steps=steps, **kw)
-            branch_figure(ds, plot, sweep=sweep)
+            branch_figure(ds, plot, sweep=sweep, more=more)
             typer.echo(f"wrote {plot}")
 
 
