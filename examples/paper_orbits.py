@@ -1,11 +1,13 @@
 """Periodic orbits by continuation: the gear pair's frequency response and the transmission's bifurcations.
 
     .venv/bin/python examples/paper_orbits.py pair       # Kahraman-Singh pair: folds and grazings (seconds)
-    .venv/bin/python examples/paper_orbits.py gear1      # 1st gear, 12300-14100 rpm: the hysteresis band
+    .venv/bin/python examples/paper_orbits.py gear1      # 1st gear, 12300-14100 rpm: the hysteresis band (both branches)
     .venv/bin/python examples/paper_orbits.py gear2      # 2nd gear, 17000 rpm down: how the periodic motion ends
 
-Each writes results/examples/orbits_<name>.nc (the branch) and .png (the branch over a brute-force
-sweep of both directions) and prints the bifurcations found. The transmission's orbits are taken
+Each writes results/examples/orbits_<name>.nc (the branch; gear1 also orbits_gear1_upper.nc, the
+impacting branch followed down from 14100 rpm, and orbits_gear1_fold_low.nc, orbits_gear1_fold_high.nc,
+the two branches' ends followed around their folds with a smooth dead zone) and .png (the branches over a brute-force sweep of
+both directions) and prints the bifurcations found. The transmission's orbits are taken
 over one intermediate-shaft revolution (z_gn mesh periods: the period common to both meshes'
 forcing), so the period map is z_gn * 128 RK4 steps and each Newton step propagates 41 tangents
 through it (docs/continuation.md).
@@ -20,16 +22,17 @@ import numpy as np
 import jaxgear
 
 jaxgear.placement.configure()  # one XLA device per core, before JAX starts (the brute-force sweeps use both)
-from jaxgear import GearPair, GearPairParams, TwoSpeed, bifurcation  # noqa: E402
+from jaxgear import GearPair, GearPairParams, Params, TwoSpeed, bifurcation  # noqa: E402
 from jaxgear.io import write_netcdf  # noqa: E402
 from jaxgear.plot import branch_figure  # noqa: E402
-from jaxgear.studies.orbits import follow_branch  # noqa: E402
+from jaxgear.studies.orbits import ShootingFailed, doubled_orbit, follow_branch  # noqa: E402
 
 OUT = Path("results/examples")
 
 
 def run(name):
     started = time.perf_counter()
+    more = []
     if name == "pair":
         model = GearPair(GearPairParams(damping_ratio=0.05, mean_force=0.1, force_amplitude=0.02))
         branch = follow_branch(model, "frequency", 1.2, 0.6, ds=0.02, ds_max=0.05)
@@ -40,6 +43,29 @@ def run(name):
         model = TwoSpeed(gear=gear, rpm=start)
         z = int(getattr(model.params, f"gear_teeth_{gear}"))
         branch = follow_branch(model, "rpm", start, stop, periods=z, ds=0.02, ds_max=0.05, max_points=200)
+        if gear == 1:  # the hysteresis band's other side: the impacting branch, from above the band down
+            upper = follow_branch(TwoSpeed(gear=1, rpm=stop), "rpm", stop, start, periods=z, ds=0.02, ds_max=0.05,
+                                  max_points=200)
+            upper.attrs["label"] = "impacting branch, from 14100 rpm"
+            more.append(upper)
+            # the exact dead zone's map is too rough at the band's edges for the corrector; with a smooth dead zone
+            # (width 0.05 s) and small enough steps both branches' ends are gone around: a fold each
+            smooth = TwoSpeed(Params(deadzone="smooth", deadzone_width=0.05), gear=1, rpm=start)
+            for b, near, toward, label in ((upper, 12670.0, start, "upper end, smooth dead zone (0.05 s)"),
+                                           (branch, 13600.0, stop, "lower end, smooth dead zone (0.05 s)")):
+                k = int(np.argmin(np.abs(b["rpm"].values - near)))
+                r0 = float(b["rpm"].values[k])
+                end = follow_branch(smooth, "rpm", r0, toward, periods=z, steps=int(b.attrs["steps"]),
+                                    y0=b["section_state"].values[k], ds=0.01, ds_max=0.05, ds_min=1e-9, max_points=32)
+                end.attrs["label"] = label
+                more.append(end)
+        if "period-doubling" in [str(lab) for lab in branch["bifurcation"].values]:
+            try:  # the branch born at the first doubling (where the doubling is smooth enough to switch)
+                born = doubled_orbit(model, branch)
+                branch.attrs["doubling_switch"] = (f"a period-{born.periods} orbit at rpm = {born.value:.6g}, "
+                                                   f"leading |mu| {abs(born.multipliers[0]):.4g}")
+            except ShootingFailed as err:
+                branch.attrs["doubling_switch"] = f"refused: {err}"
         lo, hi = sorted((start, stop))
         sweep = bifurcation(model, rpm=np.linspace(lo, hi, 61), sweep="both")
     else:
@@ -47,13 +73,17 @@ def run(name):
     elapsed = time.perf_counter() - started
     OUT.mkdir(parents=True, exist_ok=True)
     write_netcdf(branch, OUT / f"orbits_{name}.nc")
-    branch_figure(branch, OUT / f"orbits_{name}.png", sweep=sweep)
+    for b, part in zip(more, ("upper", "fold_low", "fold_high")):
+        write_netcdf(b, OUT / f"orbits_{name}_{part}.nc")
+    branch_figure(branch, OUT / f"orbits_{name}.png", sweep=sweep, more=more)
     param = branch.attrs["param"]
-    print(f"{name}: {branch.sizes['point']} orbits in {elapsed:.0f} s (with the sweep); {branch.attrs['stop_reason']}")
-    for label, value, stable, mods in zip(branch["bifurcation"].values, branch[param].values, branch["stable"].values,
-                                          branch["multiplier_abs"].values):
-        if label:
-            print(f"  {label} at {param} = {value:.6g} (leading |mu| = {mods[0]:.4f}, stable after: {bool(stable)})")
+    print(f"{name}: {sum(b.sizes['point'] for b in [branch, *more])} orbits in {elapsed:.0f} s (with the sweep)")
+    for b in [branch, *more]:
+        print(f"  from {param} = {b.attrs['start']:g}: {b.attrs['stop_reason']}")
+        for label, value, stable, mods in zip(b["bifurcation"].values, b[param].values, b["stable"].values,
+                                              b["multiplier_abs"].values):
+            if label:
+                print(f"    {label} at {param} = {value:.6g} (leading |mu| = {mods[0]:.4f}, stable after: {bool(stable)})")
 
 
 if __name__ == "__main__":

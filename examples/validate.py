@@ -245,17 +245,114 @@ def orbit_rows():
                  f"(more on the unstable branch at {', '.join(f'{v:.0f}' for v in pd[1:])}); stable at "
                  f"{int(stable.sum())} of {stable.size} orbits",
                  "**disagrees on this exit**: the periodic motion above the chaotic band ends in a period doubling "
-                 "(the sweeps turn chaotic below it), not a torus; whether a cascade follows needs branch switching "
-                 "(not built)", "examples/paper_orbits.py gear2"))
+                 "(the sweeps turn chaotic below it), not a torus; whether a cascade follows is open: switching onto "
+                 f"the period-{2 * int(g2.attrs['periods'])} branch there gives \"{g2.attrs.get('doubling_switch', 'not tried')}\"",
+                 "examples/paper_orbits.py gear2"))
     gr = _events(g1, "grazing")
+    upper = load("orbits_gear1_upper")
+
+    def fold_text(ds):
+        fold = [i for i, lab in enumerate(ds["bifurcation"].values) if lab == "fold"]
+        if not fold:
+            return "no fold", np.nan
+        after = ds["multiplier_abs"].values[fold[0] + 1:, 0]
+        at = float(ds["rpm"].values[fold[0]])
+        return (f"a fold at {at:.3f} rpm (leading multiplier {float(ds['multiplier_abs'].values[fold[0], 0]):.6f}), "
+                f"then unstable (leading |mu| up to {np.max(after):.3g} in {after.size} more orbits)"), at
+
+    low_text, low_at = fold_text(load("orbits_gear1_fold_low"))
+    high_text, high_at = fold_text(load("orbits_gear1_fold_high"))
     rows.append(("1st gear hysteresis, periodic orbits", "hysteresis band (MODEL.md: forward jump 13700-13800 rpm, "
                  "backward 12550-12650 rpm)",
-                 f"the lower branch from 12300 rpm: stable, grazing at {gr[0]:.1f} rpm (contact loss), lost at "
-                 f"{float(g1['rpm'].values[-1]):.1f} rpm ({g1.attrs['stop_reason'].split(':')[0]})",
-                 "**partly**: the forward jump is where the lower branch ends; the unstable branch to the backward "
-                 "jump is not obtained (the fixed-step map is not smooth enough there for Newton: docs/continuation.md)",
+                 f"the non-impacting branch from 12300 rpm: stable, grazing at {gr[0]:.1f} rpm (contact loss), then "
+                 f"impacting, lost at {float(g1['rpm'].values[-1]):.1f} rpm; the impacting branch from 14100 rpm down: "
+                 f"stable, lost at {float(upper['rpm'].values[-1]):.2f} rpm. With a smooth dead zone (width 0.05 s) both "
+                 f"ends are gone around: the upper branch has {low_text}; the lower one {high_text}",
+                 "**agrees, and explains it**: the band is bounded by two saddle-node folds, of the impacting branch "
+                 f"at its low end ({low_at:.0f} rpm, the backward jump) and of the grazed branch at its high end "
+                 f"({high_at:.0f} rpm with the smooth dead zone; the exact one's branch ends at "
+                 f"{float(g1['rpm'].values[-1]):.0f}, the forward jump); each fold turns the branch back strongly "
+                 "unstable (followed a few rpm from each fold: that the two unstable parts join is not yet shown); the "
+                 "exact dead zone's corrector stops just before each fold (docs/continuation.md)",
                  "examples/paper_orbits.py gear1"))
     return rows
+
+
+def _verdict_ste(f):
+    if np.any(np.isnan(f)):
+        return "-", None
+    return (f"{f[0]:.2f} / {f[1]:.2f} / {f[2]:.2f}", bool(f[2] >= f[0] + 0.1))
+
+
+def _verdict_tvms(chaotic, ratios, threshold):
+    below, above = chaotic[ratios < threshold], chaotic[ratios >= threshold]
+    pattern = "".join("C" if c else "r" for c in chaotic)
+    if below.all() and not above.any():
+        return pattern, True
+    return pattern, ("partly" if below.mean() > above.mean() else False)
+
+
+def _mark(ok):
+    return {True: "**yes**", False: "no", None: "-", "partly": "partly"}[ok]
+
+
+def interpretation_section():
+    """The interpretation study (examples/interpretation.py): each reading of the paper against three claims."""
+    ds = load("interpretation")
+    ratios = ds["tvms_ratio"].values
+    threshold = float(ds.attrs["threshold"])
+    lines = ["## The interpretation study: which reading reproduces which claim", "",
+             "The paper leaves choices open that MODEL.md had to make (its Sec. 9). Each reading below makes one of "
+             "them the other way, as jaxgear options or values (docs/model.md), and is run on short grids with the "
+             f"maximal Lyapunov exponent ({ds.attrs['transient']} + {ds.attrs['periods']} mesh periods a point: "
+             "finite-time scatter about +-50 1/s, far below the 10^3 1/s of chaos) by "
+             "[`examples/interpretation.py`](../examples/interpretation.py) (run by `make validate`). Claims: "
+             f"**Fig. 17** (a larger STE enlarges chaos: chaotic fraction of 3000-15000 rpm, 2nd gear, "
+             f"{ds.attrs['speeds_gear2']} speeds, at E = 20 / 120 / 300 um; reproduced when 300 um exceeds 20 um by "
+             f"0.1 or more); **1st-gear chaos** (Figs. 7-10: chaotic fraction of 14000-18000 rpm, "
+             f"{ds.attrs['speeds_gear1']} speeds); **Fig. 15** (at 11100 rpm chaos, C, for k0/A_k below "
+             f"{threshold} and regular motion, r, above; {ratios.size} ratios {ratios[0]:.2f}-{ratios[-1]:.0f}).",
+             "", "| reading | options | Fig. 17: fraction at 20 / 120 / 300 um | reproduced | 1st gear: fraction "
+             "chaotic | reproduced | Fig. 15: per ratio | reproduced |", "|---|---|---|---|---|---|---|---|"]
+    found = {"fig17": [], "gear1": [], "fig15": []}
+    for i, name in enumerate(ds["reading"].values):
+        text17, ok17 = _verdict_ste(ds["fraction_ste"].values[i])
+        f1 = float(ds["fraction_gear1"].values[i])
+        ok1 = f1 > 0
+        text15, ok15 = _verdict_tvms(ds["chaotic_tvms"].values[i].astype(bool), ratios, threshold)
+        for key, ok in (("fig17", ok17), ("gear1", ok1), ("fig15", ok15)):
+            if ok:
+                found[key].append(f"{name}{' (partly)' if ok == 'partly' else ''}")
+        lines.append(f"| {name} | {ds['options'].values[i]} | {text17} | {_mark(ok17)} | {f1:.2f} | {_mark(ok1)} | "
+                     f"{text15} | {_mark(ok15)} |")
+    sc = ds["fraction_scaling"]
+    lines += ["", "The E/s scaling (MODEL.md defaults, 2nd gear, chaotic fraction of 3000-15000 rpm; "
+              "`docs/figures/interpretation_scaling.png`):", "",
+              "| half backlash s | " + " | ".join(f"E/s = {r:g}" for r in sc["ste_over_backlash"].values) + " |",
+              "|---|" + "---|" * sc.sizes["ste_over_backlash"]]
+    for s_, row in zip(sc["backlash"].values, sc.values):
+        lines.append(f"| {1e6 * s_:.0f} um | " + " | ".join(f"{v:.2f}" for v in row) + " |")
+    ratio = sc["ste_over_backlash"].values
+    gaps = sc.values.max(axis=0) - sc.values.min(axis=0)
+    spread, worst = float(gaps.max()), float(ratio[int(np.argmax(gaps))])
+    regular_from = [next((f"{r:g}" for r, v in zip(ratio, row) if v < 0.1), "none") for row in sc.values]
+    paper_point = float(sc.sel(backlash=sc["backlash"].values[0], ste_over_backlash=0.5))
+    kept = [str(n) for n, f in zip(ds["reading"].values, ds["fraction_ste"].values[:, 0]) if f >= 0.5]
+    summary = {k: (", ".join(v) if v else "no reading") for k, v in found.items()}
+    both = [n for n in kept if n in found["fig17"]]
+    lines += ["", f"What the study says. Fig. 17's trend: {summary['fig17']}. 1st-gear chaos: {summary['gear1']}. "
+              f"Fig. 15's threshold: {summary['fig15']}. The readings that keep the published 2nd-gear chaos at "
+              f"E = 20 um (fraction >= 0.5, Figs. 11-13): {', '.join(kept) or 'none'}. The E/s table says why a large "
+              f"STE regularises: the chaotic fraction falls below 0.1 from E/s = {', '.join(regular_from)} for "
+              f"s = {', '.join(f'{1e6 * v:.0f}' for v in sc['backlash'].values)} um: where the motion turns regular is "
+              f"set by E/s, not by E (below it the curves differ by up to {spread:.2f}, at E/s = {worst:g}). With the published s = 40 um, E = 20 um is "
+              f"E/s = 0.5 (fraction {paper_point:.2f}) and Fig. 17's 300 um is E/s = 7.5, where the dead zone is a "
+              "small perturbation of a strongly forced, nearly linear mesh; E = 300 um with s = 600 um (E/s = 0.5) "
+              f"has the fraction {float(sc.sel(backlash=600e-6, ste_over_backlash=0.5, method='nearest')):.2f} again. "
+              + (f"Readings that make chaos grow with E and keep Figs. 11-13: {', '.join(both)}."
+                 if both else "No reading tried makes chaos grow with E while keeping Figs. 11-13."),
+              "", "![the E/s scaling](figures/interpretation_scaling.png)", ""]
+    return lines
 
 
 CONCLUSIONS = [
@@ -298,6 +395,8 @@ def main():
         lines.append(f"| {fig} | {paper} | {ours} | {verdict} | {link} |")
     lines += ["", "## The paper's four conclusions", "", "| conclusion | verdict |", "|---|---|"]
     lines += [f"| {c} | {v} |" for c, v in CONCLUSIONS]
+    if (RES / "interpretation.nc").exists():
+        lines += [""] + interpretation_section()
     lines += ["", "## Figures", "",
               "![Figs. 7 and 9](figures/fig07_09.png)", "", "![Figs. 11 and 13](figures/fig11_13.png)", "",
               "![Fig. 8](figures/fig08.png)", "", "![Fig. 10](figures/fig10.png)", "",

@@ -150,7 +150,7 @@ def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | N
     sweep (`bifurcation(..., sweep='both')`) of the same axis, if given, drawn beneath as dots
     (forward blue, backward red), so the branch shows where the jumps of the sweeps come from.
     `more`: other branches of the same axis (the period-2N branch born at a period doubling),
-    each in a colour of its own, styled the same way.
+    each in a colour of its own, styled the same way, named by `attrs['label']` (default: its period).
     """
     param = branch.attrs["param"]
     names = [v[len("ppv_"):] for v in branch.data_vars if v.startswith("ppv_")]
@@ -184,7 +184,7 @@ def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | N
                         ax.annotate(f"{label} {xi:.4g}", (xi, yi), textcoords="offset points", xytext=(4, 4),
                                     fontsize=7)
             if b is not branch:
-                ax.plot([], [], "-", color=colour, label=f"period-{b.attrs.get('periods', '?')} branch")
+                ax.plot([], [], "-", color=colour, label=b.attrs.get("label", f"period-{b.attrs.get('periods', '?')} branch"))
         ax.plot([], [], "-", color="k", label="stable orbit")
         ax.plot([], [], "--", color="k", label="unstable orbit")
         ax.set(ylabel=f"PPV {name}")

@@ -218,9 +218,31 @@ def test_the_continuation_command_on_the_transmission_and_its_refusals(tmp_path,
         assert ds["rpm"].values.min() >= 16950 and ds.sizes["point"] >= 2
     for bad, word in ((["--values", "17000:17000"], "different"), (["--values", "17000:16950", "--period", "0"],
                       "--period"), (["--values", "a:b"], "numbers"), (["--values", "17000:16950", "--param", "nope"],
-                      "unknown parameter")):
+                      "unknown parameter"), (["--values", "17000:16950", "--ds-min", "0"], "--ds-min")):
         capsys.readouterr()
         args = ["continuation", "--gear", "2", "--param", "rpm", *bad, "--out", str(tmp_path / "x.nc")]
         assert main(args) == 2
         err = capsys.readouterr().err
         assert word in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_grazing_is_located_where_the_margin_crosses_and_a_jump_is_not_one():
+    """The bisection of a step: a margin that crosses zero continuously is located there; one that jumps (the
+    corrector moved to another branch inside the step) gives no point, so the step is retried shorter."""
+    from jaxgear.studies.orbits.branch import _locate
+
+    class Point:  # what the test functions read of an accepted point
+        def __init__(self, s):
+            self.s, self.mu, self.tangent = s, np.array([0.5 + 0.0j]), np.array([0.0, 1.0])
+
+    def run(margin):
+        def measures(p):
+            return None, None, None, np.array([[margin(p.s)]])
+
+        base, end = Point(0.0), Point(1.0)
+        return _locate(lambda b, h: Point(h), (base, measures(base)), 1.0, "grazing", 0, measures,
+                       (end, measures(end)), rtol=1e-6)
+
+    p, _, h = run(lambda s: s - 0.3)
+    assert abs(h - 0.3) < 1e-5 and p.s >= 0.3
+    assert run(lambda s: -1.0 if s < 0.3 else 0.5)[0] is None

@@ -276,6 +276,7 @@ def continuation_command(
     transient_periods: Optional[int] = TransientOpt,
     steps: Optional[int] = StepsOpt,
     max_points: int = typer.Option(500, "--max-points", help="Points of the branch at most."),
+    ds_min: float = typer.Option(1e-5, "--ds-min", help="Smallest arclength step (the range counts 1) before the branch is given up: smaller goes around sharper folds."),
     sweep_points: int = typer.Option(0, "--sweep-points", help="Also run a brute-force sweep (both directions) of this many points, drawn beneath the branch."),
     doubled_out: Optional[Path] = typer.Option(None, "--doubled-out", help="Also follow the period-2N branch born at the branch's first period doubling and write it here (netCDF)."),
     out: Path = OutOpt,
@@ -301,12 +302,15 @@ def continuation_command(
         raise ParameterError(f"--values {values!r}: N must be 2 to {MAX_AXIS_POINTS}")
     if period < 1 or max_points < 2 or sweep_points < 0:
         raise ParameterError("--period must be >= 1, --max-points >= 2 and --sweep-points >= 0")
+    if not (math.isfinite(ds_min) and 0 < ds_min <= min(0.1, 1.0 / n)):
+        raise ParameterError(f"--ds-min {ds_min!r} is not allowed: must be > 0 and at most the first step "
+                             f"{min(0.1, 1.0 / n):g}")
     speed = param == "rpm" and m.speed_axis is not None
     axis = m.speed_axis if speed else param
     with _writing({"--out": out, "--plot": plot, "--doubled-out": doubled_out}, [config, _model_file(model)],
                   overwrite=overwrite, kinds={"--out": NC, "--plot": FIG, "--doubled-out": NC}):
         ds = follow_branch(m, axis, a, b, periods=period, steps=steps, transient=transient_periods,
-                           ds=min(0.1, 1.0 / n), max_points=max_points)
+                           ds=min(0.1, 1.0 / n), ds_min=ds_min, max_points=max_points)
         write_netcdf(ds, out)
         found = [f"{lab} at {v:.6g}" for lab, v in zip(ds["bifurcation"].values, ds[ds.attrs["param"]].values) if lab]
         typer.echo(f"{ds.sizes['point']} orbits; {', '.join(found) or 'no bifurcation'}; "
@@ -324,7 +328,7 @@ def continuation_command(
                     at = float(ds[axis].values[labels.index("period-doubling")])
                     stop = min(a, b) if born.value < at else max(a, b)  # on to the end of the range it is born toward
                     ds2 = follow_branch(m, axis, born.value, stop, periods=2 * period, steps=int(ds.attrs["steps"]),
-                                        y0=born.state, ds=min(0.1, 1.0 / n), max_points=max_points)
+                                        y0=born.state, ds=min(0.1, 1.0 / n), ds_min=ds_min, max_points=max_points)
                     write_netcdf(ds2, doubled_out)
                     more.append(ds2)
                     found2 = [f"{lab} at {v:.6g}" for lab, v in zip(ds2["bifurcation"].values, ds2[axis].values) if lab]
