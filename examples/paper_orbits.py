@@ -2,7 +2,7 @@
 
     .venv/bin/python examples/paper_orbits.py pair       # Kahraman-Singh pair: folds and grazings (seconds)
     .venv/bin/python examples/paper_orbits.py gear1      # 1st gear, 12300-14100 rpm: the hysteresis band (both branches)
-    .venv/bin/python examples/paper_orbits.py gear2      # 2nd gear, 17000 rpm down: how the periodic motion ends
+    .venv/bin/python examples/paper_orbits.py gear2      # 2nd gear: 17000 rpm down and 3000 rpm up: how chaos is left and entered
 
 Each writes results/examples/orbits_<name>.nc (the branch; gear1 also orbits_gear1_upper.nc, the
 impacting branch followed down from 14100 rpm, and orbits_gear1_fold_low.nc, orbits_gear1_fold_high.nc,
@@ -36,6 +36,7 @@ def run(name):
     if name == "pair":
         model = GearPair(GearPairParams(damping_ratio=0.05, mean_force=0.1, force_amplitude=0.02))
         branch = follow_branch(model, "frequency", 1.2, 0.6, ds=0.02, ds_max=0.05)
+        continued = time.perf_counter()
         sweep = bifurcation(model, param="frequency", values=np.linspace(0.6, 1.2, 121), sweep="both")
     elif name in ("gear1", "gear2"):
         gear = int(name[-1])
@@ -59,6 +60,11 @@ def run(name):
                                     y0=b["section_state"].values[k], ds=0.01, ds_max=0.05, ds_min=1e-9, max_points=32)
                 end.attrs["label"] = label
                 more.append(end)
+        if gear == 2:  # the entry to chaos from below: the period-34 orbit from 3000 rpm up
+            entry = follow_branch(TwoSpeed(gear=2, rpm=3000.0), "rpm", 3000.0, 4600.0, periods=z, ds=0.02,
+                                  ds_max=0.05, max_points=150)
+            entry.attrs["label"] = "from 3000 rpm up (the entry)"
+            more.append(entry)
         if "period-doubling" in [str(lab) for lab in branch["bifurcation"].values]:
             try:  # the branch born at the first doubling (where the doubling is smooth enough to switch)
                 born = doubled_orbit(model, branch)
@@ -67,18 +73,26 @@ def run(name):
             except ShootingFailed as err:
                 branch.attrs["doubling_switch"] = f"refused: {err}"
         lo, hi = sorted((start, stop))
+        continued = time.perf_counter()
         sweep = bifurcation(model, rpm=np.linspace(lo, hi, 61), sweep="both")
     else:
         raise SystemExit(f"unknown job {name!r}: pair, gear1 or gear2")
     elapsed = time.perf_counter() - started
     OUT.mkdir(parents=True, exist_ok=True)
     write_netcdf(branch, OUT / f"orbits_{name}.nc")
-    for b, part in zip(more, ("upper", "fold_low", "fold_high")):
+    every = [branch, *more]
+    for b, part in zip(more, ("upper", "fold_low", "fold_high") if name == "gear1" else ("entry",)):
         write_netcdf(b, OUT / f"orbits_{name}_{part}.nc")
+    if name == "gear2":  # the entry lies far below the exit's range: a figure of its own, over its own sweep
+        lo, hi = 3000.0, 4600.0
+        branch_figure(more[0], OUT / "orbits_gear2_entry.png", sweep=bifurcation(model, rpm=np.linspace(lo, hi, 41),
+                                                                                  sweep="both"))
+        more = []
     branch_figure(branch, OUT / f"orbits_{name}.png", sweep=sweep, more=more)
     param = branch.attrs["param"]
-    print(f"{name}: {sum(b.sizes['point'] for b in [branch, *more])} orbits in {elapsed:.0f} s (with the sweep)")
-    for b in [branch, *more]:
+    print(f"{name}: {sum(b.sizes['point'] for b in every)} orbits in {continued - started:.0f} s, then the "
+          f"sweep in {elapsed - (continued - started):.0f} s (compiles included)")
+    for b in every:
         print(f"  from {param} = {b.attrs['start']:g}: {b.attrs['stop_reason']}")
         for label, value, stable, mods in zip(b["bifurcation"].values, b[param].values, b["stable"].values,
                                               b["multiplier_abs"].values):

@@ -248,6 +248,29 @@ def orbit_rows():
                  "(the sweeps turn chaotic below it), not a torus; whether a cascade follows is open: switching onto "
                  f"the period-{2 * int(g2.attrs['periods'])} branch there gives \"{g2.attrs.get('doubling_switch', 'not tried')}\"",
                  "examples/paper_orbits.py gear2"))
+    entry = load("orbits_gear2_entry")
+    names = ("gear-ratio mesh drive flank", "final drive drive flank", "gear-ratio mesh back flank",
+             "final drive back flank")
+    grazings = []
+    for i, lab in enumerate(entry["bifurcation"].values):
+        if lab == "grazing":
+            k = int(np.argmin(np.abs(entry["contact_margin_min"].values[i])))
+            grazings.append(f"{float(entry['rpm'].values[i]):.1f} rpm ({names[k]})")
+    mods, angles = entry["multiplier_abs"].values[-5:], entry["multiplier_angle"].values[-5:]
+    flips = mods * (np.abs(np.abs(angles) - np.pi) < 1e-6)  # real negative multipliers near the end
+    flip = (f"; a real multiplier reached {-float(np.max(flips)):.3f} at {float(entry['rpm'].values[-5:][np.argmax(np.max(flips, axis=1))]):.1f} rpm just before"
+            if np.max(flips) > 0.5 else "")
+    last = float(entry["rpm"].values[-1])
+    rows.append(("2nd gear, entry to chaos", "chaos entered near 4000-4400 rpm (MODEL.md) via quasi-periodic motion "
+                 "(conclusion 1)",
+                 f"the period-{entry.attrs['periods']} orbit followed up from 3000 rpm: stable, grazing at "
+                 f"{', '.join(grazings) or 'none'} (impacts begin), lost at {last:.1f} rpm "
+                 f"({entry.attrs['stop_reason'].split(':')[0]}){flip}; stable at {int(entry['stable'].values.sum())} of "
+                 f"{entry.sizes['point']} orbits, {len(_events(entry, 'neimark-sacker'))} Neimark-Sacker points",
+                 "**disagrees**: the periodic orbit is entered into impacts by grazing and lost near 4000 rpm with a "
+                 "real multiplier nearing -1 (a period doubling about to happen at a corner of the map), not through "
+                 "a torus; the sweeps' chaos starts above it (MLE from 4246 rpm)",
+                 "examples/paper_orbits.py gear2"))
     gr = _events(g1, "grazing")
     upper = load("orbits_gear1_upper")
 
@@ -271,9 +294,9 @@ def orbit_rows():
                  "**agrees, and explains it**: the band is bounded by two saddle-node folds, of the impacting branch "
                  f"at its low end ({low_at:.0f} rpm, the backward jump) and of the grazed branch at its high end "
                  f"({high_at:.0f} rpm with the smooth dead zone; the exact one's branch ends at "
-                 f"{float(g1['rpm'].values[-1]):.0f}, the forward jump); each fold turns the branch back strongly "
-                 "unstable (followed a few rpm from each fold: that the two unstable parts join is not yet shown); the "
-                 "exact dead zone's corrector stops just before each fold (docs/continuation.md)",
+                 f"{float(g1['rpm'].values[-1]):.0f}, the forward jump); each fold turns the branch back unstable, its "
+                 "leading multiplier growing fast (to 1e3-1e5 further on: docs/continuation.md); that the two "
+                 "unstable parts join is not yet shown; the exact dead zone's corrector stops just before each fold",
                  "examples/paper_orbits.py gear1"))
     return rows
 
@@ -352,14 +375,26 @@ def interpretation_section():
               + (f"Readings that make chaos grow with E and keep Figs. 11-13: {', '.join(both)}."
                  if both else "No reading tried makes chaos grow with E while keeping Figs. 11-13."),
               "", "![the E/s scaling](figures/interpretation_scaling.png)", ""]
+    g2, entry = load("orbits_gear2"), load("orbits_gear2_entry")
+    folds = [_events(load(f"orbits_gear1_{end}"), "fold") for end in ("fold_low", "fold_high")]
+    lines += [f"Routes to chaos, from the continuation rows above (published data): in 2nd gear the periodic "
+              f"motion is left from above by a period doubling at {_events(g2, 'period-doubling')[0]:.0f} rpm and "
+              f"from below by grazing into impacts ({', '.join(f'{v:.0f}' for v in _events(entry, 'grazing'))} rpm) "
+              f"until the orbit is lost at {float(entry['rpm'].values[-1]):.0f} rpm; "
+              f"{len(_events(g2, 'neimark-sacker')) + len(_events(entry, 'neimark-sacker'))} Neimark-Sacker points on "
+              "either branch, so the paper's quasi-periodic route is not what these branches show. In 1st gear no "
+              "reading gives chaos; its hysteresis is a pair of saddle-node folds ("
+              + " and ".join(f"{f[0]:.0f}" for f in folds if f) + " rpm with the smooth dead zone).", ""]
     return lines
 
 
 CONCLUSIONS = [
     ("(1) 2nd gear far more nonlinear than 1st; chaos below 14000 rpm in 2nd gear; routes via quasi-periodic motion; "
      "hysteresis", "**agrees** that 2nd gear is the nonlinear one and chaotic mostly below ~15000 rpm, and that 1st "
-                   "gear shows hysteresis near its mesh resonance; the periodic motion above 2nd gear's chaotic band "
-                   "ends in a period doubling of its period-34 orbit, not a torus (continuation row)"),
+                   "gear shows hysteresis near its mesh resonance (bounded by two saddle-node folds); **disagrees** on the "
+                   "route: the periodic motion above 2nd gear's chaotic band ends in a period doubling of its "
+                   "period-34 orbit, and below the band the orbit grazes into impacts and is lost near 4000 rpm as a "
+                   "multiplier nears -1; no Neimark-Sacker torus on either side (continuation rows)"),
     ("(2) small TVMS ratios (3.33-13.72) cause chaos, larger (13.72-20) quasi-stable motion",
      "**disagrees** with the published data: the STE dominates; no TVMS threshold (Fig. 15 row)"),
     ("(3) stiffer bearings reduce, then remove chaos", "**agrees qualitatively**: the chaotic share of 3000-15000 rpm "
@@ -371,7 +406,8 @@ CONCLUSIONS = [
 def main():
     import shutil
 
-    for name in ("fig07_09", "fig11_13", "fig15", "fig16", "fig17", "orbits_pair", "orbits_gear1", "orbits_gear2"):
+    for name in ("fig07_09", "fig11_13", "fig15", "fig16", "fig17", "orbits_pair", "orbits_gear1", "orbits_gear2",
+                 "orbits_gear2_entry"):
         if (RES / f"{name}.png").exists():
             shutil.copyfile(RES / f"{name}.png", FIG / f"{name}.png")
     rows = bifurcation_rows() + response_rows() + lyapunov_rows() + [fig6_row()]
@@ -384,6 +420,7 @@ def main():
              "of the script named in the last column), and a verdict with its likely reason. Figures: "
              "`docs/figures/fig07_09.png`, `fig11_13.png`, `fig15.png`, `fig16.png`, `fig17.png`, "
              "`fig06_accelerations.png`, `gear_pair_frc.png`, `orbits_pair.png`, `orbits_gear1.png`, `orbits_gear2.png`, "
+             "`orbits_gear2_entry.png`, `interpretation_scaling.png`, "
              "and the single-speed `fig08.png`, `fig10.png`, `fig12.png`, "
              "`fig14.png`.",
              "",
@@ -405,6 +442,7 @@ def main():
               "", "![Fig. 6](figures/fig06_accelerations.png)", "", "![gear pair](figures/gear_pair_frc.png)", "",
               "![gear pair, periodic orbits](figures/orbits_pair.png)", "",
               "![2nd gear, periodic orbits](figures/orbits_gear2.png)", "",
+              "![2nd gear, the entry to chaos](figures/orbits_gear2_entry.png)", "",
               "![1st gear, periodic orbits](figures/orbits_gear1.png)", "",
               f"(gear-pair checks: {pair_s:.0f} s on this machine.)", ""]
     (ROOT / "docs" / "validation.md").write_text("\n".join(lines))

@@ -26,8 +26,7 @@ by bisection in ds along the step (to 1e-6 of it) and inserted as a point of its
 * `branch-point` (a real multiplier through +1 where the branch does not fold: a pitchfork or
   transcritical point, where another branch of orbits crosses): det(Pi M - I), prod(mu - 1);
 * `grazing` (the orbit touches a contact boundary; the non-smooth bifurcation where impacts
-  start, or a period of the orbit that loses contact where the others keep it): the minimum over
-  each forcing period of the orbit of each of the model's contact margins (`Model.contact_margins`),
+  start): the minimum over the orbit of each of the model's contact margins (`Model.contact_margins`),
   taken over every step with the Hermite extrema of `integrate.record`.
 """
 
@@ -55,9 +54,8 @@ def orbit_measures(model: Model, name: str, periods: int, steps: int, y, value):
     """Over the orbit from y (one stretch of `periods` periods): (max, min, mean square) of the observables
     and the minimum of each contact margin in each period, (periods, g) ((periods, 0) when the model has none).
 
-    Per period, not over the whole orbit: an orbit of N forcing periods can lose contact in some
-    of them and not in others, and a period whose minimum reaches the boundary is a grazing
-    even where another period's minimum is deeper (the 1st gear's 77-period orbits do this).
+    Per period, so that a branch says in how many of its N forcing periods contact is lost
+    (`contact_lost_periods`); the grazing test is the minimum over all of them.
     """
     m, args = _point(model, name, value)
     T = m.period(args)
@@ -128,7 +126,7 @@ def _tests(p: _Point, margins):
         "period-doubling": float(np.real(np.prod(mu + 1.0))),
         "neimark-sacker": float(np.prod(np.abs(complex_upper) ** 2 - 1.0)) if complex_upper.size else 1.0,
         "branch-point": float(np.real(np.prod(mu - 1.0))),
-        "grazing": np.ravel(margins),
+        "grazing": np.min(margins, axis=0),  # the orbit's first contact loss (or last regain) per margin
     }
 
 
@@ -270,7 +268,7 @@ def _events(a: _Point, b: _Point, ga, gb):
             if label == "branch-point" and np.sign(ta["fold"]) != np.sign(tb["fold"]):
                 continue  # the multiplier through +1 of a fold
             out.append((label, None))
-    ga, gb = np.ravel(ga), np.ravel(gb)  # (period, margin) flattened: the key names both
+    ga, gb = np.min(ga, axis=0), np.min(gb, axis=0)  # over the orbit's periods: one event per margin
     for k in range(ga.size):
         if np.sign(ga[k]) != np.sign(gb[k]):
             out.append(("grazing", k))
