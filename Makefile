@@ -45,12 +45,12 @@ figures: venv
 
 # The validation page (docs/validation.md): each figure's script runs if its result is missing
 # (about 20 minutes from nothing on 2 cores: the figure set 356 s in benchmarks/figures_bench.py, the orbits
-# about 4 minutes, the interpretation study about 10), then the page.
+# about 6 minutes, the interpretation study about 5), then the page.
 RES := results/examples
 validate: venv $(RES)/fig07_09.nc $(RES)/fig11_13.nc $(RES)/fig15.nc $(RES)/fig16.nc $(RES)/fig17.nc $(RES)/responses.nc results/fig6_accelerations.nc $(RES)/orbits_pair.nc $(RES)/orbits_gear1.nc $(RES)/orbits_gear1_upper.nc $(RES)/orbits_gear1_fold_low.nc $(RES)/orbits_gear1_fold_high.nc $(RES)/orbits_gear2.nc $(RES)/orbits_gear2_entry.nc $(RES)/interpretation.nc
 	$(BIN)/python examples/validate.py
 
-# periodic orbits by continuation (docs/continuation.md): the gear pair, 1st and 2nd gear (about 3 minutes together)
+# periodic orbits by continuation (docs/continuation.md): the gear pair, 1st and 2nd gear (about 6 minutes together)
 $(RES)/orbits_pair.nc: | venv
 	$(BIN)/python examples/paper_orbits.py pair
 
@@ -60,7 +60,7 @@ $(RES)/orbits_gear1.nc $(RES)/orbits_gear1_upper.nc $(RES)/orbits_gear1_fold_low
 $(RES)/orbits_gear2.nc $(RES)/orbits_gear2_entry.nc &: | venv
 	$(BIN)/python examples/paper_orbits.py gear2
 
-# the interpretation study (every reading of the paper against three of its claims; about 10 minutes)
+# the interpretation study (every reading of the paper against three of its claims; about 5 minutes)
 $(RES)/interpretation.nc: | venv
 	$(BIN)/python examples/interpretation.py
 

@@ -100,6 +100,7 @@ def check_gear(gear) -> int:
     return int(gear)
 
 
+FINAL_DRIVE_OFF = np.array([1.0, 0.0])  # (stage n, final drive): `ste_meshes = "gear-ratio"`
 # Mesh phase per tooth passing (rad): 2 pi, or 1 as the paper's Eq. 3 writes w = Omega z / 60 (MODEL.md Sec. 9 item 1).
 _MESH_CYCLE = {"angular": 2.0 * np.pi, "eq3_literal": 1.0}
 MAX_RPM = 1e6  # an input speed above this is not a gearbox's (and its mesh phase would overflow the record)
@@ -153,7 +154,6 @@ class TwoSpeedArrays(eqx.Module):
     ste_amplitude: Float[Array, ""]
     ste_phase: Float[Array, ""]
     ste_harmonics: Float[Array, "h 2"]
-    ste_mask: Float[Array, " 2"]  # 1 where the mesh carries the STE (`ste_meshes`)
     backlash: Float[Array, ""]  # m
     deadzone_width: Float[Array, ""]
     motor_torque: Float[Array, ""]  # N m
@@ -164,6 +164,7 @@ class TwoSpeedArrays(eqx.Module):
     smooth: bool = eqx.field(static=True)
     gate_damping: bool = eqx.field(static=True)
     ste_rate_damping: bool = eqx.field(static=True)
+    ste_on_final_drive: bool = eqx.field(static=True)  # `ste_meshes`
     operators: Operators | None = None
 
     @property
@@ -374,7 +375,6 @@ def assemble(p: Params, gear: int, rpm) -> TwoSpeedArrays:
         ste_amplitude=f64(p.ste_amplitude),
         ste_phase=f64(p.ste_phase),
         ste_harmonics=jnp.asarray(p.ste_harmonics, dtype=jnp.float64).reshape(-1, 2),
-        ste_mask=jnp.array([1.0, 1.0 if p.ste_meshes == "all" else 0.0]),
         backlash=f64(p.backlash),
         deadzone_width=f64(p.deadzone_width),
         motor_torque=f64(p.motor_torque),
@@ -385,6 +385,7 @@ def assemble(p: Params, gear: int, rpm) -> TwoSpeedArrays:
         smooth=p.deadzone == "smooth",
         gate_damping=bool(p.gate_damping),
         ste_rate_damping=bool(p.ste_rate_damping),
+        ste_on_final_drive=p.ste_meshes == "all",
     )
 
 
@@ -404,7 +405,8 @@ def mesh_forces(phase, phase_rate, q, qdot, m: TwoSpeedArrays) -> MeshState:
     """Line-of-action kinematics and mesh forces at mesh phases `phase` (2,) rad turning at `phase_rate` rad/s."""
     k, kdot = excitation.tvms(phase, phase_rate, m.mesh_stiffness, m.tvms_ratio, m.tvms_phase, m.tvms_harmonics)
     e, edot = excitation.ste(phase, phase_rate, m.ste_mean, m.ste_amplitude, m.ste_phase, m.ste_harmonics)
-    e, edot = m.ste_mask * e, m.ste_mask * edot
+    if not m.ste_on_final_drive:  # static: the default's program is the one without this reading
+        e, edot = e * FINAL_DRIVE_OFF, edot * FINAL_DRIVE_OFF
     x = m.G @ q - e
     xdot = m.G @ qdot - edot
     damped = xdot if m.ste_rate_damping else m.G @ qdot

@@ -69,13 +69,13 @@ class MeshForcing(eqx.Module):
     ste_amplitude: Float[Array, ""]
     ste_rotation: Float[Array, " 2"]
     ste_harmonics: Float[Array, "h 2"]
-    ste_mask: Float[Array, " 2"]
     backlash: Float[Array, ""]
     deadzone_width: Float[Array, ""]
     rate_scale: Float[Array, ""]  # s omega_c: the unit of Xdot
     smooth: bool = eqx.field(static=True)
     gate_damping: bool = eqx.field(static=True)
     ste_rate_damping: bool = eqx.field(static=True)
+    ste_on_final_drive: bool = eqx.field(static=True)
 
 
 def _forcing(m: ts.TwoSpeedArrays) -> MeshForcing:
@@ -84,8 +84,9 @@ def _forcing(m: ts.TwoSpeedArrays) -> MeshForcing:
         frequency=m.mesh_frequency, stiffness=m.mesh_stiffness, damping=m.mesh_damping, inv_ratio=1.0 / m.tvms_ratio,
         tvms_rotation=rot(m.tvms_phase), tvms_harmonics=m.tvms_harmonics, ste_mean=m.ste_mean,
         ste_amplitude=m.ste_amplitude, ste_rotation=rot(m.ste_phase), ste_harmonics=m.ste_harmonics,
-        ste_mask=m.ste_mask, backlash=m.backlash, deadzone_width=m.deadzone_width, rate_scale=m.backlash * m.omega_c,
+        backlash=m.backlash, deadzone_width=m.deadzone_width, rate_scale=m.backlash * m.omega_c,
         smooth=m.smooth, gate_damping=m.gate_damping, ste_rate_damping=m.ste_rate_damping,
+        ste_on_final_drive=m.ste_on_final_drive,
     )
 
 
@@ -111,9 +112,11 @@ def _excitation(t, f: MeshForcing):
     k_extra, _ = _series(sin, cos, phase, f.tvms_harmonics)
     e_extra, e_slope = _series(sin, cos, phase, f.ste_harmonics)
     k = f.stiffness * (1.0 + cos_k * f.inv_ratio + k_extra)
-    mask = f.ste_mask.reshape(f.ste_mask.shape + (1,) * (cos_e.ndim - f.ste_mask.ndim))  # per mesh, lanes last
-    e = mask * (f.ste_mean + f.ste_amplitude * cos_e + e_extra)
-    edot = mask * f.frequency * (-f.ste_amplitude * sin_e + e_slope)
+    e = f.ste_mean + f.ste_amplitude * cos_e + e_extra
+    edot = f.frequency * (-f.ste_amplitude * sin_e + e_slope)
+    if not f.ste_on_final_drive:  # per mesh, lanes last
+        off = ts.FINAL_DRIVE_OFF.reshape((2,) + (1,) * (e.ndim - 1))
+        e, edot = e * off, edot * off
     return k, e, edot
 
 
