@@ -192,7 +192,7 @@ def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | N
     period = branch.attrs.get("periods", 1)
     axes[-1, 0].set(xlabel=param)
     axes[0, 0].set_title(f"{branch.attrs.get('model', '')}: period-{period} orbits by continuation "
-                         f"({branch.attrs.get('stop_reason', '')})", fontsize=9)
+                         f"({branch.attrs.get('stop_reason', '').split(':')[0]})", fontsize=9)  # the why is in attrs
     return _save(fig, path)
 
 

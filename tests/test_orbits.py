@@ -127,6 +127,9 @@ def test_a_period_doubling_switches_onto_the_period_two_branch_born_there():
     assert min(np.max(np.abs(y - im)) for im in images) < 1e-6
     with pytest.raises(ParameterError, match="is not a period doubling"):
         doubled_orbit(model, one, point=0)
+    for bad in (dict(point="3"), dict(amplitude="0.01"), dict(amplitude=1.5), dict(point=10**6)):
+        with pytest.raises(ParameterError, match="is not"):
+            doubled_orbit(model, one, **bad)
     # the exact dead zone's doubling sits at a corner of the map: refused, not guessed
     exact = follow_branch(GearPair(GearPairParams(force_amplitude=0.2)), "frequency", 2.0, 1.2, ds=0.02, ds_max=0.05)
     with pytest.raises(ShootingFailed, match="flip normal form"):

@@ -40,6 +40,10 @@ def doubled_orbit(model: Model, branch: xr.Dataset, point: int | None = None, *,
     """
     name, N, steps = branch.attrs["param"], int(branch.attrs["periods"]), int(branch.attrs["steps"])
     labels = [str(s) for s in branch["bifurcation"].values]
+    if point is not None and (isinstance(point, bool) or not isinstance(point, (int, np.integer))):
+        raise ParameterError(f"point = {point!r} is not allowed: must be the index of a point of the branch")
+    if isinstance(amplitude, bool) or not isinstance(amplitude, (int, float, np.floating)):
+        raise ParameterError(f"amplitude = {amplitude!r} is not allowed: must be a number in (0, 1) of the orbit's size")
     if point is None:
         if "period-doubling" not in labels:
             raise ParameterError("branch: it has no period doubling to switch at (bifurcation labels: "
