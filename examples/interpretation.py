@@ -44,19 +44,20 @@ from jaxgear.io import write_netcdf  # noqa: E402
 OUT = Path("results/examples")
 FIG = Path("docs/figures")
 
-# (name, options as jaxgear parameters, factor on every STE amplitude: the reading of E)
+# (name, options as jaxgear parameters, factor on every STE amplitude: the reading of E, whether Fig. 17's
+# sweep of E applies: not to a reading that fixes E)
 READINGS = (
-    ("MODEL.md", {}, 1.0),
-    ("damping gated by contact", {"gate_damping": True}, 1.0),
-    ("no damping on the STE rate", {"ste_rate_damping": False}, 1.0),
-    ("zeta = 0.03", {"mesh_damping_ratio": 0.03}, 1.0),
-    ("zeta = 0.17", {"mesh_damping_ratio": 0.17}, 1.0),
-    ("Table 1 C_m literal", {"mesh_damping_model": "table_literal"}, 1.0),
-    ("E as peak-to-peak", {}, 0.5),
-    ("STE on the gear-ratio mesh only", {"ste_meshes": "gear-ratio"}, 1.0),
-    ("Eq. 3 without 2 pi", {"mesh_frequency_model": "eq3_literal"}, 1.0),
-    ("TVMS in anti-phase with the STE", {"tvms_phase": np.pi}, 1.0),
-    ("E = 4 um, TVMS in anti-phase", {"tvms_phase": np.pi}, 0.2),
+    ("MODEL.md", {}, 1.0, True),
+    ("damping gated by contact", {"gate_damping": True}, 1.0, True),
+    ("no damping on the STE rate", {"ste_rate_damping": False}, 1.0, True),
+    ("zeta = 0.03", {"mesh_damping_ratio": 0.03}, 1.0, True),
+    ("zeta = 0.17", {"mesh_damping_ratio": 0.17}, 1.0, True),
+    ("Table 1 C_m literal", {"mesh_damping_model": "table_literal"}, 1.0, True),
+    ("E as peak-to-peak", {}, 0.5, True),
+    ("STE on the gear-ratio mesh only", {"ste_meshes": "gear-ratio"}, 1.0, True),
+    ("Eq. 3 without 2 pi", {"mesh_frequency_model": "eq3_literal"}, 1.0, True),
+    ("TVMS in anti-phase with the STE", {"tvms_phase": np.pi}, 1.0, True),
+    ("E = 4 um, TVMS in anti-phase", {"tvms_phase": np.pi}, 0.2, False),
 )
 STE = np.array([20e-6, 120e-6, 300e-6])  # Fig. 17's amplitudes (m)
 BAND2, BAND1 = (3000.0, 15000.0), (14000.0, 18000.0)
@@ -79,12 +80,12 @@ def study(n2: int, n1: int, n_ratio: int) -> xr.Dataset:
     chaotic_tvms = np.zeros((len(READINGS), ratios.size), dtype=bool)
     mle_tvms = np.full((len(READINGS), ratios.size), np.nan)
     options = []
-    for i, (name, opts, scale) in enumerate(READINGS):
+    for i, (name, opts, scale, sweeps_ste) in enumerate(READINGS):
         started = time.perf_counter()
         p = Params(**opts)
         options.append(", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}" for k, v in opts.items())
                        + (f"{', ' if opts else ''}E x {scale:g}" if scale != 1.0 else "") or "(defaults)")
-        if scale == 1.0 or name == "E as peak-to-peak":  # the E = 4 um reading fixes E: Fig. 17 is not its claim
+        if sweeps_ste:
             ds = bifurcation(TwoSpeed(p, gear=2), rpm=rpm2, param="ste_amplitude", values=scale * STE,
                              lyapunov=True, **SHORT)
             frac_e[i] = _fraction(ds, BAND2)

@@ -268,9 +268,8 @@ def _events(a: _Point, b: _Point, ga, gb):
             if label == "branch-point" and np.sign(ta["fold"]) != np.sign(tb["fold"]):
                 continue  # the multiplier through +1 of a fold
             out.append((label, None))
-    ga, gb = np.min(ga, axis=0), np.min(gb, axis=0)  # over the orbit's periods: one event per margin
-    for k in range(ga.size):
-        if np.sign(ga[k]) != np.sign(gb[k]):
+    for k, (m_a, m_b) in enumerate(zip(ta["grazing"], tb["grazing"])):  # one event per margin
+        if np.sign(m_a) != np.sign(m_b):
             out.append(("grazing", k))
     return out
 
