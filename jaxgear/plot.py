@@ -2,30 +2,299 @@
 
 Every figure is drawn from a result's Dataset (or result object), whatever the model: the
 observables are named in the dataset's `observables` attribute.
+
+Figures a reader can trust at a glance:
+* every axis names its quantity and its unit, "name (unit)" ("(-)" for a dimensionless one);
+  a parameter's unit is read from the dataset (the coordinate's `units`, else the
+  `param_<name>_units` attribute), else from the parameter's declaration (`jaxgear.params`);
+* every file carries the jaxgear version, the command line and the parameters in its metadata
+  (`_save`), and a one-line caption at its bottom (version, model, swept axes);
+* colours: line colours from matplotlib's colour-blind-safe `petroff10` cycle, the exponent
+  map in `berlin` (diverging, perceptually uniform, colour-blind safe, centred at 0),
+  colour fields of one sign in `cividis`;
+* the chaotic region of a map is outlined from the regime mask cleaned of isolated points
+  (`clean_chaos_mask`), the colours beneath still the raw exponent.
 """
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Mapping
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib import patheffects  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
+from matplotlib.layout_engine import ConstrainedLayoutEngine  # noqa: E402
 
+from jaxgear.io import provenance  # noqa: E402
 from jaxgear.io.files import write_atomic  # noqa: E402
 
+STYLE = "petroff10"  # matplotlib's colour-blind-safe 10-colour cycle (M. Petroff, 2021), active in every figure
+COLOURS = tuple(plt.style.library[STYLE]["axes.prop_cycle"].by_key()["color"])
+FORWARD, BACKWARD = COLOURS[0], COLOURS[2]  # blue, red: apart in lightness and in the blue-yellow axis
+EXPONENT_CMAP = "berlin"  # diverging about MLE = 0 (Crameri's scientific colour maps, matplotlib >= 3.10)
+SEQUENTIAL_CMAP = "cividis"  # one-signed fields (PPV)
+CAPTION_INCHES = 0.16  # the strip at the bottom of a figure kept for its caption
+_DIMENSIONLESS = {"1", "-", "—"}
+_UNIT_NAMES = {"rev/min": "rpm"}
+_NOT_PARAMETERS = {"Conventions", "history", "source", "jaxgear_version"}  # in the other metadata keys
 
-def _save(fig, path: str | Path) -> Path:
-    """Save through `io.files.write_atomic` (the format from the file's suffix), then close the figure."""
+
+def _styled(draw):
+    """Draw the figure with the colour-blind-safe colour cycle (`STYLE`) active."""
+
+    @functools.wraps(draw)
+    def wrapper(*args, **kwargs):
+        with plt.style.context(STYLE):
+            return draw(*args, **kwargs)
+
+    return wrapper
+
+
+# --- units and labels ------------------------------------------------------------------------
+
+
+def _declared_unit(name: str, model: str | None = None) -> str | None:
+    """The unit a parameter is declared with (`number(..., unit)` in its `ParameterSet`), None if unknown.
+
+    The named model's parameter class first, then every parameter class defined so far.
+    """
+    from jaxgear.params import ParameterSet, field_info
+
+    classes = []
+    if model and ":" not in model:  # a model of the registry (a `file.py:Class` is not imported again here)
+        try:
+            from jaxgear.models import get_model
+            from jaxgear.models import _params_class  # the class a model's `params` field takes
+
+            cls = _params_class(get_model(model))
+            if cls is not None:
+                classes.append(cls)
+        except Exception:  # a model that cannot be loaded here (a file gone): fall back to the others
+            pass
+    stack = list(ParameterSet.__subclasses__())
+    while stack:
+        cls = stack.pop(0)
+        classes.append(cls)
+        stack.extend(cls.__subclasses__())
+    for cls in classes:
+        try:
+            info = field_info(cls)
+        except Exception:
+            continue
+        if name in info:
+            return str(info[name]["unit"])
+    return None
+
+
+def unit_of(ds, name: str) -> str | None:
+    """The unit of `name` in `ds`: its own `units` attribute, the `param_<name>_units` attribute, else
+    the parameter's declaration in `jaxgear.params` (None when none of them knows it)."""
+    known = isinstance(ds, (xr.Dataset, xr.DataArray)) and (name in ds.coords or isinstance(ds, xr.Dataset) and name in ds)
+    if known:
+        units = ds[name].attrs.get("units")
+        if units is not None:
+            return str(units)
+    attrs = getattr(ds, "attrs", ds if isinstance(ds, Mapping) else {})
+    if f"param_{name}_units" in attrs:
+        return str(attrs[f"param_{name}_units"])
+    return _declared_unit(name, attrs.get("model"))
+
+
+def unit_text(unit: str | None) -> str:
+    """How a unit is written in a label: '-' for a dimensionless quantity, 'rpm' for rev/min."""
+    if unit is None:
+        return "unit unknown"
+    unit = str(unit).strip()
+    if unit in _DIMENSIONLESS:
+        return "-"
+    return _UNIT_NAMES.get(unit, unit)
+
+
+def label(name: str, unit: str | None) -> str:
+    """An axis label: 'name (unit)'."""
+    return f"{name} ({unit_text(unit)})"
+
+
+def axis_label(ds, name: str) -> str:
+    """The label of a swept axis of `ds`: 'input speed (rpm)', or the parameter's name and unit
+    ('bearing stiffness (N/m)')."""
+    if name == "rpm":
+        return label("input speed", unit_of(ds, name) or "rev/min")
+    return label(name.replace("_", " "), unit_of(ds, name))
+
+
+def _var_label(ds, var: str, text: str | None = None) -> str:
+    """'text (unit)' for a data variable of `ds` (its `units` attribute; dimensionless if it has none)."""
+    units = ds[var].attrs.get("units", "1") if isinstance(ds, xr.Dataset) and var in ds else "1"
+    return label(text or var, units)
+
+
+# --- captions and metadata -------------------------------------------------------------------
+
+
+def _number(v) -> str:
+    if isinstance(v, (float, np.floating)):
+        return f"{float(v):.10g}"
+    if isinstance(v, np.ndarray):
+        return np.array2string(v, separator=",", max_line_width=10**6)
+    return str(v)
+
+
+def _range(ds, name: str) -> str:
+    """'name A-B unit (N)' of an axis of `ds`."""
+    v = np.asarray(ds[name].values)
+    unit = unit_text(unit_of(ds, name))
+    unit = "" if unit == "-" else f" {unit}"
+    if v.size == 1:
+        return f"{name}={float(v.ravel()[0]):g}{unit}"
+    return f"{name} {float(np.nanmin(v)):g}-{float(np.nanmax(v)):g}{unit} ({v.size})"
+
+
+def caption(ds=None, attrs: Mapping | None = None) -> str:
+    """The figure's one-line caption: the jaxgear version, the model and its gear, the swept axes."""
+    attrs = dict(getattr(ds, "attrs", {}) if attrs is None else attrs)
+    parts = [f"jaxgear {provenance.version()}"]
+    model = str(attrs.get("model", "")).strip()
+    if model:
+        parts.append(model + (f", gear {attrs['gear']}" if "gear" in attrs else ""))
+    if isinstance(ds, xr.Dataset):
+        for name in (attrs.get("param"), attrs.get("speed_axis") or ("rpm" if "rpm" in ds.coords else None)):
+            if name and name in ds.coords and ds[name].ndim == 1:
+                parts.append(_range(ds, name))
+    if "label" in attrs:
+        parts.append(str(attrs["label"]))
+    return " · ".join(parts)
+
+
+def parameter_text(attrs: Mapping) -> str:
+    """The attributes of a result (the model's parameters among them) as 'name=value unit; ...'."""
+    items = []
+    for key, value in attrs.items():
+        if key in _NOT_PARAMETERS or (key.endswith("_units") and key[: -len("_units")] in attrs):
+            continue
+        unit = attrs.get(key + "_units")
+        unit = "" if unit is None or str(unit) in _DIMENSIONLESS else f" {unit}"
+        items.append(f"{key}={_number(value)}{unit}")
+    return "; ".join(items)
+
+
+def _ascii(text: str) -> str:
+    """Metadata text in ASCII (PNG text chunks are Latin-1, PDF literal strings are read as bytes)."""
+    return text.replace("·", "|").encode("ascii", "replace").decode("ascii")
+
+
+def figure_metadata(fmt: str, attrs: Mapping | None = None, title: str = "") -> dict | None:
+    """matplotlib's `savefig(metadata=...)` for a format: the jaxgear version, the command line, the
+    parameters (`parameter_text(attrs)`) and the caption, under the keys the format allows.
+
+    png: Software, Source (command), Description (parameters), Title; pdf: Creator, Keywords
+    (command), Subject (parameters), Title; svg: Creator, Source, Description, Title;
+    jpg: none (matplotlib writes no metadata to JPEG).
+    """
+    software = f"jaxgear {provenance.version()}"
+    command = _ascii(provenance.command_line())
+    params = _ascii(parameter_text(attrs or {}))
+    title = _ascii(title)
+    if fmt == "png":
+        return {"Software": software, "Source": command, "Description": params, "Title": title}
+    if fmt == "pdf":
+        return {"Creator": software, "Keywords": f"{software}; command: {command}", "Subject": params, "Title": title}
+    if fmt == "svg":
+        return {"Creator": software, "Source": command, "Description": params, "Title": title}
+    return None
+
+
+def _attrs_of(source) -> dict:
+    """The attributes a figure's metadata lists: a Dataset's attrs, a mapping, or a result object's fields."""
+    if source is None:
+        return {}
+    if isinstance(source, (xr.Dataset, xr.DataArray)):
+        return dict(source.attrs)
+    if isinstance(source, Mapping):
+        return dict(source)
+    if hasattr(source, "to_dict"):
+        return {k: v for k, v in source.to_dict().items() if k not in ("history", "regimes", "warnings")}
+    return {}
+
+
+def _add_caption(fig, text: str) -> None:
+    """The caption at the bottom of `fig`, in a strip the constrained layout keeps free."""
+    engine = fig.get_layout_engine()
+    strip = min(0.2, CAPTION_INCHES / fig.get_figheight())
+    if isinstance(engine, ConstrainedLayoutEngine):
+        engine.set(rect=(0.0, strip, 1.0, 1.0 - strip))
+    fig.text(0.995, strip * 0.2, text, ha="right", va="bottom", fontsize=6, color="0.3")
+
+
+def _save(fig, path: str | Path, source=None, *, text: str | None = None) -> Path:
+    """Save through `io.files.write_atomic` (the format from the file's suffix), then close the figure.
+
+    `source`: the result drawn (a Dataset, its attributes, or a result object): its attributes
+    go into the file's metadata (`figure_metadata`) with the jaxgear version and the command
+    line; `text` (default `caption(source)`) is written at the bottom of the figure.
+    """
     path = Path(path)
+    fmt = path.suffix.lstrip(".").lower() or "png"
+    fmt = "jpg" if fmt == "jpeg" else fmt
+    attrs = _attrs_of(source)
     try:
-        write_atomic(path, lambda tmp: fig.savefig(tmp, format=path.suffix.lstrip(".").lower() or "png", dpi=110))
+        line = caption(source if isinstance(source, xr.Dataset) else None, attrs) if text is None else text
+        _add_caption(fig, line)
+        metadata = figure_metadata(fmt, attrs, line)
+        write_atomic(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=110, metadata=metadata))
     finally:
         plt.close(fig)
     return path
+
+
+# --- the chaotic region -----------------------------------------------------------------------
+
+
+def clean_chaos_mask(mask) -> np.ndarray:
+    """The chaotic mask of a map with its isolated points flipped: the region a map outlines.
+
+    Rule (one pass, on the original mask): a pixel none of whose 8 neighbours shares its state
+    is flipped, so a lone chaotic point amid regular ones is dropped and a lone regular point
+    inside a chaotic region is filled; every other pixel is kept. At an edge or corner only the
+    neighbours inside the map count (5 or 3); a pixel with no neighbour (a 1 x 1 map) is kept.
+    Why this rule and not a majority vote or a morphological opening/closing: a finite-time
+    exponent crosses the threshold by chance at single points, while a real chaotic window can
+    be one speed step wide or end in a corner; a majority vote or a 3 x 3 opening would erase
+    those and shrink corners, this rule changes nothing that touches a neighbour of its kind.
+    """
+    m = np.asarray(mask, dtype=bool)
+    if m.ndim != 2:
+        raise ValueError(f"a chaos mask is 2-D (parameter x speed), got shape {m.shape}")
+    padded = np.pad(m, 1, constant_values=False)
+    inside = np.pad(np.ones_like(m), 1, constant_values=False)
+    ny, nx = m.shape
+    same = np.zeros(m.shape, dtype=int)
+    neighbours = np.zeros(m.shape, dtype=int)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dy == dx == 0:
+                continue
+            window = (slice(1 + dy, 1 + dy + ny), slice(1 + dx, 1 + dx + nx))
+            there = inside[window]
+            neighbours += there
+            same += there & (padded[window] == m)
+    isolated = (neighbours > 0) & (same == 0)
+    return np.where(isolated, ~m, m)
+
+
+def chaos_mask(ds: xr.Dataset) -> xr.DataArray:
+    """Where a map is chaotic: `regime == 'chaotic'` (the model's threshold on the exponent, applied
+    by the sweep), else `mle_per_period > 0.01`; the first direction of a two-way sweep."""
+    chaotic = ds["regime"] == "chaotic" if "regime" in ds else ds["mle_per_period"] > 0.01
+    if "direction" in chaotic.dims:
+        chaotic = chaotic.isel(direction=0)
+    return chaotic
 
 
 def observable_names(ds: xr.Dataset) -> list[str]:
@@ -33,6 +302,7 @@ def observable_names(ds: xr.Dataset) -> list[str]:
     return [n for n in str(ds.attrs["observables"]).split(",") if n]
 
 
+@_styled
 def simulation_figure(ds: xr.Dataset, path: str | Path, *, periods: int | None = None, max_order: float = 4.0) -> Path:
     """One row per observable x three panels (time history, phase portrait with Poincare points, FFT), saved to `path`.
 
@@ -44,28 +314,31 @@ def simulation_figure(ds: xr.Dataset, path: str | Path, *, periods: int | None =
     n_show = min(ds.sizes["time"], periods * int(ds.attrs["samples_per_period"]))
     fig, axes = plt.subplots(len(names), 3, figsize=(13, 3.5 * len(names) + 0.5), constrained_layout=True,
                              squeeze=False)
-    seconds = ds["time"].attrs.get("units") == "s"
+    time_unit = ds["time"].attrs.get("units", "1")
+    seconds = time_unit == "s"
     t = ds["time"].values[-n_show:] * (1e3 if seconds else 1.0)
+    t_label = "time (ms)" if seconds else label("time", time_unit)
     for row, name in enumerate(names):
         X, Xd = ds[name].values, ds[name + "_dot"].values
         ax = axes[row, 0]
         ax.plot(t, X[-n_show:], lw=0.8)
         for level in (-1, 1):
             ax.axhline(level, color="0.6", lw=0.6, ls="--")
-        ax.set(xlabel="t (ms)" if seconds else "t", ylabel=name, title=f"{name}: time history (last {periods} periods)")
+        ax.set(xlabel=t_label, ylabel=_var_label(ds, name), title=f"{name}: time history (last {periods} periods)")
         ax = axes[row, 1]
-        ax.plot(X, Xd, lw=0.3, color="C0", alpha=0.7)
-        ax.plot(ds["poincare_" + name].values, ds["poincare_" + name + "_dot"].values, ".", ms=3, color="C3",
+        ax.plot(X, Xd, lw=0.3, color=COLOURS[0], alpha=0.7)
+        ax.plot(ds["poincare_" + name].values, ds["poincare_" + name + "_dot"].values, ".", ms=3, color=COLOURS[2],
                 label="Poincare (t = k T)")
         for level in (-1, 1):
             ax.axvline(level, color="0.6", lw=0.6, ls="--")
-        ax.set(xlabel=name, ylabel=name + "_dot", title="phase portrait")
+        ax.set(xlabel=_var_label(ds, name), ylabel=_var_label(ds, name + "_dot"), title="phase portrait")
         ax.legend(loc="upper right", fontsize=8)
         ax = axes[row, 2]
         order = ds["order"].values
         keep = order <= max_order
         ax.plot(order[keep], ds["spectrum_" + name].values[keep], lw=0.8)
-        ax.set(xlabel="f / f_forcing", ylabel="amplitude", title=f"FFT of {name}")
+        ax.set(xlabel=label("frequency / forcing frequency", ds["order"].attrs.get("units", "1")),
+               ylabel=_var_label(ds, "spectrum_" + name, f"amplitude of {name}"), title=f"FFT of {name}")
     status = ds.attrs.get("status", "ok")
     freq = f" (f_h = {ds.attrs['mesh_frequency_hz']:.1f} Hz)" if "mesh_frequency_hz" in ds.attrs else ""
     fig.suptitle(
@@ -73,11 +346,13 @@ def simulation_figure(ds: xr.Dataset, path: str | Path, *, periods: int | None =
         f"   PPV {names[0]} = {float(ds['ppv_' + names[0]]):.3f}, RMS = {float(ds['rms_' + names[0]]):.3f}"
         + ("" if status == "ok" else f"   [{status.upper()}]")
     )
-    return _save(fig, path)
+    return _save(fig, path, ds)
 
 
+@_styled
 def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
-    """Bifurcation diagram(s) with PPV and RMS beneath (the paper's layout); forward blue, backward red.
+    """Bifurcation diagram(s) with PPV and RMS beneath (the paper's layout); forward blue, backward red
+    (`FORWARD`, `BACKWARD` of the colour-blind-safe cycle).
 
     The horizontal axis is the sweep axis (speed, or the parameter when one speed is given);
     for a 2-D sweep the PPV of the first observable is drawn as a colour map instead.
@@ -91,15 +366,16 @@ def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
         ppv = ds["ppv_" + names[0]]
         if "direction" in ppv.dims:
             ppv = ppv.isel(direction=0)
-        mesh = ax.pcolormesh(ds[speed].values, ds[param].values, ppv.transpose(param, speed).values, shading="nearest")
-        fig.colorbar(mesh, ax=ax, label=f"PPV {names[0]}")
-        ax.set(xlabel="input speed (rpm)", ylabel=param, title=f"PPV of {names[0]} ({ds.attrs['sweep']})")
-        return _save(fig, path)
+        mesh = ax.pcolormesh(ds[speed].values, ds[param].values, ppv.transpose(param, speed).values, shading="nearest",
+                             cmap=SEQUENTIAL_CMAP)
+        fig.colorbar(mesh, ax=ax, label=_var_label(ds, "ppv_" + names[0], f"PPV {names[0]}"))
+        ax.set(xlabel=axis_label(ds, speed), ylabel=axis_label(ds, param), title=f"PPV of {names[0]} ({ds.attrs['sweep']})")
+        return _save(fig, path, ds)
     axis = axes_2d[0] if axes_2d else (speed if speed in ds.dims else param)
     other = [d for d in (speed, param) if d and d in ds.dims and d != axis]
     sel = {d: 0 for d in other}
     directions = list(ds["direction"].values) if "direction" in ds.dims else [ds.attrs["sweep"]]
-    colours = {"forward": "C0", "backward": "C3"}
+    colours = {"forward": FORWARD, "backward": BACKWARD}
     with_mle = "mle" in ds
     rows = 4 if with_mle else 3
     fig, axes = plt.subplots(rows, len(names), figsize=(6.5 * len(names), 9 + 2 * with_mle), sharex=True,
@@ -127,21 +403,22 @@ def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
                 axes[3, col].plot(x, mle.values, color=c, lw=1, label=direction)
         for level in (-1, 1):
             axes[0, col].axhline(level, color="0.6", lw=0.6, ls="--")
-        axes[0, col].set(ylabel=f"{name} (Poincare)", title=f"bifurcation diagram of {name}")
-        axes[1, col].set(ylabel=f"PPV {name}")
-        axes[2, col].set(ylabel=f"RMS {name}")
+        axes[0, col].set(ylabel=_var_label(ds, name, f"{name} at the Poincare section"), title=f"bifurcation diagram of {name}")
+        axes[1, col].set(ylabel=_var_label(ds, "ppv_" + name, f"PPV {name}"))
+        axes[2, col].set(ylabel=_var_label(ds, "rms_" + name, f"RMS {name}"))
         if with_mle:
             axes[3, col].axhline(0.0, color="0.6", lw=0.6)
-            axes[3, col].set(ylabel=f"MLE ({ds['mle'].attrs['units']})")
-        axes[-1, col].set(xlabel="input speed (rpm)" if axis == "rpm" else axis)
+            axes[3, col].set(ylabel=_var_label(ds, "mle", "MLE"))
+        axes[-1, col].set(xlabel=axis_label(ds, axis))
         axes[1, col].legend(fontsize=8)
     where = ", ".join(f"{d} = {ds[d].values[0]:g}" for d in other)
     gear = f"gear {ds.attrs['gear']}, " if "gear" in ds.attrs else ""
     fig.suptitle(f"jaxgear {ds.attrs['model']}: {gear}{ds.attrs['sweep']} sweep over {axis}"
                  + (f" ({where})" if where else "") + f", {ds.attrs['n_points']} points in {ds.attrs['elapsed_s']:.0f} s")
-    return _save(fig, path)
+    return _save(fig, path, ds)
 
 
+@_styled
 def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | None = None,
                   more: tuple | list = ()) -> Path:
     """A continued branch of periodic orbits: PPV of each observable against the parameter.
@@ -167,9 +444,9 @@ def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | N
             for d, direction in enumerate(directions):
                 y = ppv.isel(direction=d) if "direction" in ppv.dims else ppv
                 ax.plot(sweep[axis].values, np.ravel(y.values), ".", ms=3, alpha=0.6,
-                        color={"forward": "C0", "backward": "C3"}.get(direction, "k"), label=f"sweep {direction}")
+                        color={"forward": FORWARD, "backward": BACKWARD}.get(direction, "k"), label=f"sweep {direction}")
         shown = set()
-        for b, colour in zip([branch, *more], ["k", "C1", "C4", "C6", "C8"]):
+        for b, colour in zip([branch, *more], ["k", "C1", "C4", "C7", "C9"]):
             xb, yb, sb = b[param].values, b[f"ppv_{name}"].values, b["stable"].values
             for i in range(len(xb) - 1):  # each segment in the style of its stability
                 style = "-" if sb[i] and sb[i + 1] else "--"
@@ -187,19 +464,25 @@ def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | N
                 ax.plot([], [], "-", color=colour, label=b.attrs.get("label", f"period-{b.attrs.get('periods', '?')} branch"))
         ax.plot([], [], "-", color="k", label="stable orbit")
         ax.plot([], [], "--", color="k", label="unstable orbit")
-        ax.set(ylabel=f"PPV {name}")
+        ax.set(ylabel=_var_label(branch, f"ppv_{name}", f"PPV {name}"))
         ax.legend(fontsize=7, loc="best")
     period = branch.attrs.get("periods", 1)
-    axes[-1, 0].set(xlabel=param)
+    axes[-1, 0].set(xlabel=axis_label(branch, param))
     axes[0, 0].set_title(f"{branch.attrs.get('model', '')}: period-{period} orbits by continuation "
                          f"({branch.attrs.get('stop_reason', '').split(':')[0]})", fontsize=9)  # the why is in attrs
-    return _save(fig, path)
+    return _save(fig, path, branch)
 
 
+@_styled
 def chaos_map_figure(ds: xr.Dataset, path: str | Path) -> Path:
     """Colour map of the maximal Lyapunov exponent over (parameter, speed), chaotic region outlined.
 
-    A map with one axis (a model without a speed axis) is drawn as the exponent's curve.
+    Colours: the raw exponent in `EXPONENT_CMAP` ('berlin': diverging, centred at 0, perceptually
+    uniform and colour-blind safe). Outline: the chaotic mask (`chaos_mask`) cleaned of isolated
+    points by `clean_chaos_mask`, drawn black on white so it reads on every colour; the chaotic
+    points the cleaning dropped are marked 'x' (their colour is still shown), the regular points
+    it filled are not marked. A map with one axis (a model without a speed axis) is drawn as the
+    exponent's curve.
     """
     if "rpm" not in ds.dims:
         return mle_curves_figure(ds, path)
@@ -207,45 +490,55 @@ def chaos_map_figure(ds: xr.Dataset, path: str | Path) -> Path:
     mle = ds["mle"]
     if "direction" in mle.dims:
         mle = mle.isel(direction=0)
-    chaotic = (ds["regime"] == "chaotic")
-    if "direction" in chaotic.dims:
-        chaotic = chaotic.isel(direction=0)
-    x = ds["rpm"].values if "rpm" in ds.dims else np.arange(1)
+    x = ds["rpm"].values
     y = ds[param].values
     Z = mle.transpose(param, "rpm").values
     fig, ax = plt.subplots(figsize=(10, 5.5), constrained_layout=True)
     lim = np.nanmax(np.abs(Z)) if np.isfinite(Z).any() else 1.0
-    mesh = ax.pcolormesh(x, y, Z, shading="nearest", cmap="RdBu_r", vmin=-lim, vmax=lim)
-    fig.colorbar(mesh, ax=ax, label=f"MLE ({ds['mle'].attrs['units']})")
-    C = chaotic.transpose(param, "rpm").values.astype(float)
+    lim = lim if lim > 0 else 1.0
+    mesh = ax.pcolormesh(x, y, Z, shading="nearest", cmap=EXPONENT_CMAP, vmin=-lim, vmax=lim)
+    fig.colorbar(mesh, ax=ax, label=_var_label(ds, "mle", "maximal Lyapunov exponent"))
+    raw = chaos_mask(ds).transpose(param, "rpm").values.astype(bool)
+    C = clean_chaos_mask(raw)
     if 0 < C.sum() < C.size and len(x) > 1 and len(y) > 1:
-        ax.contour(x, y, C, levels=[0.5], colors="k", linewidths=1.0)
+        for colour, width in (("w", 2.6), ("k", 1.1)):
+            ax.contour(x, y, C.astype(float), levels=[0.5], colors=colour, linewidths=width)
+        ax.plot([], [], "-", color="k", lw=1.1, label="chaotic region (isolated points removed)")
+    dropped = raw & ~C
+    if dropped.any():
+        iy, ix = np.nonzero(dropped)
+        ax.plot(x[ix], y[iy], "x", color="k", ms=5, mew=1.0, label="isolated chaotic point (not outlined)",
+                path_effects=[patheffects.withStroke(linewidth=2.6, foreground="w")])
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="upper right", framealpha=0.8)
     if len(y) > 2 and np.all(y > 0) and y.max() / y.min() > 20:
         ax.set_yscale("log")
     gear = f"gear {ds.attrs['gear']}, " if "gear" in ds.attrs else ""
-    ax.set(xlabel="input speed (rpm)", ylabel=param,
+    ax.set(xlabel=axis_label(ds, "rpm"), ylabel=axis_label(ds, param),
            title=f"jaxgear: maximal Lyapunov exponent, {gear}chaotic region outlined "
                  f"({ds.attrs['n_points']} points, {ds.attrs['elapsed_s']:.0f} s)")
-    return _save(fig, path)
+    return _save(fig, path, ds)
 
 
+@_styled
 def chaos_sensitivity_figure(frac: xr.Dataset, path: str | Path, *, band=None) -> Path:
     """Chaotic fraction of a speed band, and its first/last chaotic speeds, against the map's parameter."""
     param = frac.attrs["param"]
     v = frac[param].values
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, constrained_layout=True)
     a1.plot(v, frac["chaotic_fraction"].values, "o-")
-    a1.set(ylabel="chaotic fraction", ylim=(-0.05, 1.05),
+    a1.set(ylabel=label("chaotic fraction of the band", "1"), ylim=(-0.05, 1.05),
            title="share of the speed band that is chaotic" + (f" ({band[0]:g}-{band[1]:g} rpm)" if band else ""))
     a2.plot(v, frac["first_chaotic_rpm"].values, "v-", label="first chaotic speed")
     a2.plot(v, frac["last_chaotic_rpm"].values, "^-", label="last chaotic speed")
-    a2.set(xlabel=param, ylabel="rpm")
+    a2.set(xlabel=axis_label(frac, param), ylabel=label("input speed", "rev/min"))
     a2.legend(fontsize=8)
     if np.all(v > 0) and v.max() / v.min() > 20:
         a2.set_xscale("log")
-    return _save(fig, path)
+    return _save(fig, path, frac)
 
 
+@_styled
 def mle_curves_figure(ds: xr.Dataset, path: str | Path) -> Path:
     """Maximal Lyapunov exponent over speed, one curve per value of the map's parameter (Figs. 16-17 style)."""
     param = ds.attrs.get("param")
@@ -258,15 +551,31 @@ def mle_curves_figure(ds: xr.Dataset, path: str | Path) -> Path:
     elif param is None:
         ax.plot(ds["rpm"].values, mle.values, lw=1)
     else:
+        unit = unit_text(unit_of(ds, param))
+        unit = "" if unit == "-" else f" {unit}"
         for i, v in enumerate(ds[param].values):
-            ax.plot(ds["rpm"].values, mle.isel({param: i}).values, lw=1, label=f"{param} = {v:g}")
+            ax.plot(ds["rpm"].values, mle.isel({param: i}).values, lw=1, label=f"{param} = {v:g}{unit}")
         ax.legend(fontsize=8)
     ax.axhline(0.0, color="0.5", lw=0.6)
-    ax.set(xlabel="input speed (rpm)" if "rpm" in ds.dims else param, ylabel=f"MLE ({ds['mle'].attrs['units']})",
+    ax.set(xlabel=axis_label(ds, "rpm" if "rpm" in ds.dims else param),
+           ylabel=_var_label(ds, "mle", "maximal Lyapunov exponent"),
            title=f"jaxgear: maximal Lyapunov exponent ({ds.attrs['n_points']} points, {ds.attrs['elapsed_s']:.0f} s)")
-    return _save(fig, path)
+    return _save(fig, path, ds)
 
 
+def _objective_unit(res) -> str | None:
+    """The unit of an optimisation's objective (from its model; None if the model cannot be built here)."""
+    try:
+        from jaxgear.models import as_model
+
+        if ":" in str(res.model):
+            return None
+        return as_model(res.model, gear=res.gear).objective_unit(res.objective)
+    except Exception:
+        return None
+
+
+@_styled
 def optimisation_figure(res, path: str | Path, *, grid=None) -> Path:
     """The objective at every evaluation of an `Optimisation` against the (first) tuned parameter.
 
@@ -279,19 +588,24 @@ def optimisation_figure(res, path: str | Path, *, grid=None) -> Path:
     x = np.array([h["values"][name] for h in res.history])
     J = np.array([h["objective"] for h in res.history])
     a1.plot(x, J, "o", ms=5, mfc="none", label=f"L-BFGS-B ({res.evaluations} evaluations)")
-    a1.plot([res.final["values"][name]], [res.final["objective"]], "*", ms=14, color="C3", label="optimum")
+    a1.plot([res.final["values"][name]], [res.final["objective"]], "*", ms=14, color=COLOURS[2], label="optimum")
     a1.plot([res.initial["values"][name]], [res.initial["objective"]], "s", ms=7, color="k", label="initial")
     lo, hi = res.bounds[name]
     where = f" over {min(res.rpm):g}-{max(res.rpm):g} rpm ({len(res.rpm)} speeds)" if res.rpm else f" ({res.model})"
-    a1.set(xlabel=name, ylabel=res.objective, xlim=(lo, hi), title=f"{res.objective}{where}")
+    unit = _objective_unit(res)
+    a1.set(xlabel=label(name.replace("_", " "), _declared_unit(name, res.model)), ylabel=label(res.objective, unit),
+           xlim=(lo, hi), title=f"{res.objective}{where}")
     if hi / lo > 20:
         a1.set_xscale("log")
     a1.legend(fontsize=8)
     a2.plot(np.arange(1, len(J) + 1), np.minimum.accumulate(J), "o-")
-    a2.set(xlabel="evaluation", ylabel=f"best {res.objective} so far", title="convergence")
-    return _save(fig, path)
+    a2.set(xlabel=label("evaluation", "count"), ylabel=label(f"best {res.objective} so far", unit), title="convergence")
+    gear = f", gear {res.gear}" if res.gear is not None else ""
+    return _save(fig, path, res, text=f"jaxgear {provenance.version()} · {res.model}{gear} · optimise {', '.join(res.parameters)} "
+                                      f"for {res.objective} · {res.evaluations} evaluations")
 
 
+@_styled
 def shift_figure(ds: xr.Dataset, path: str | Path) -> Path:
     """A shift on one time axis: speeds, torques, mesh displacements and forces, the phases shaded."""
     t = ds["time"].values
@@ -308,7 +622,7 @@ def shift_figure(ds: xr.Dataset, path: str | Path) -> Path:
     ax = axes[0]
     for name, style in (("motor_speed", "-"), ("sleeve_speed", "--"), ("side_speed", "-"), ("pinion_speed", ":")):
         ax.plot(t, ds[name].values, style, lw=1, label=ds[name].attrs["long_name"])
-    ax.set(ylabel="rad/s", title=f"shift {a['gear_from']} -> {a['gear_to']} from {a['rpm']:g} rpm: "
+    ax.set(ylabel=label("speed", "rad/s"), title=f"shift {a['gear_from']} -> {a['gear_to']} from {a['rpm']:g} rpm: "
            + (f"synchronised in {1e3 * a['sync_time']:.1f} ms (rigid {1e3 * a['rigid_sync_time']:.1f} ms)"
               if a["synchronised"] else "not synchronised"))
     ax.legend(fontsize=7, ncol=2)
@@ -316,25 +630,27 @@ def shift_figure(ds: xr.Dataset, path: str | Path) -> Path:
     ax.plot(t, ds["motor_torque"].values, lw=1, label="motor torque")
     ax.plot(t, 10 * ds["cone_torque"].values, lw=1, label="cone torque x 10")
     ax.plot(t, ds["output_torque"].values, lw=0.8, label="output (half-shaft) torque")
-    ax.set(ylabel="N m", title=f"torque dip {a['torque_dip']:.0f} N m, below half for {1e3 * a['torque_hole']:.0f} ms")
+    ax.set(ylabel=label("torque", "N m"), title=f"torque dip {a['torque_dip']:.0f} N m, below half for {1e3 * a['torque_hole']:.0f} ms")
     ax.legend(fontsize=7)
     ax = axes[2]
     ax.plot(t, ds["X_stage"].values, lw=0.6, label="X, engaged stage")
     ax.plot(t, ds["X_final"].values, lw=0.6, label="X_m0, final drive")
     for v in (-1, 1):
         ax.axhline(v, color="0.4", lw=0.5, ls="--")
-    ax.set(ylabel="x_m / s")
+    ax.set(ylabel=label("mesh displacement x_m / s", "1"))
     ax.legend(fontsize=7)
     ax = axes[3]
     ax.plot(t, ds["force_stage"].values / 1e3, lw=0.6, label="engaged stage")
     ax.plot(t, ds["force_final"].values / 1e3, lw=0.6, label="final drive")
-    ax.set(ylabel="mesh force (kN)", xlabel="time (s)",
+    ax.set(ylabel="mesh force (kN)", xlabel=label("time", ds["time"].attrs.get("units", "s")),
            title=f"peak after the lock {a['peak_lock_force_stage'] / 1e3:.1f} / {a['peak_lock_force_final'] / 1e3:.1f} kN, "
                  f"steady {a['steady_mesh_force_stage'] / 1e3:.1f} / {a['steady_mesh_force_final'] / 1e3:.1f} kN")
     ax.legend(fontsize=7)
-    return _save(fig, path)
+    return _save(fig, path, ds, text=f"jaxgear {provenance.version()} · twospeed shift {a['gear_from']} -> {a['gear_to']} "
+                                     f"at {a['rpm']:g} rpm")
 
 
+@_styled
 def accelerations_figure(ds: xr.Dataset, path: str | Path) -> Path:
     """Fig. 6 style: RMS acceleration against speed, one panel per axis, a line per shaft and gear."""
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), sharex=True, constrained_layout=True)
@@ -351,4 +667,5 @@ def accelerations_figure(ds: xr.Dataset, path: str | Path) -> Path:
     axes[0].legend(fontsize=7, ncol=2)
     fig.suptitle("jaxgear: shaft vibration accelerations (paper Fig. 6 quantity; grey lines: the paper's peak 1750 and dips 750/1500/2500 rpm)",
                  fontsize=9)
-    return _save(fig, path)
+    return _save(fig, path, ds, text=f"jaxgear {provenance.version()} · twospeed, gears {', '.join(str(g) for g in ds['gear'].values)} · "
+                                     + _range(ds, "rpm"))
