@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv run test bench figures validate clean
+.PHONY: venv run test bench figures validate docs clean
 
 venv: $(STAMP)
 
@@ -78,6 +78,10 @@ results/fig6_accelerations.nc: | venv
 
 test: venv
 	$(BIN)/python -m pytest -q
+
+# the documentation site (mkdocs.yml) with the tutorial notebook executed -> site/
+docs: venv
+	JAXGEAR_DOCS_EXECUTE=1 $(BIN)/mkdocs build --strict --site-dir site
 
 clean:
 	rm -rf $(VENV) results .pytest_cache
