@@ -164,8 +164,8 @@ def caption(ds=None, attrs: Mapping | None = None) -> str:
     if model:
         parts.append(model + (f", gear {attrs['gear']}" if "gear" in attrs else ""))
     if isinstance(ds, xr.Dataset):
-        for name in (attrs.get("param"), attrs.get("speed_axis") or ("rpm" if "rpm" in ds.coords else None)):
-            if name and name in ds.coords and ds[name].ndim == 1:
+        for name in dict.fromkeys((attrs.get("param"), attrs.get("speed_axis") or ("rpm" if "rpm" in ds.coords else None))):
+            if name and name in ds.variables and ds[name].ndim == 1:
                 parts.append(_range(ds, name))
     if "label" in attrs:
         parts.append(str(attrs["label"]))
@@ -451,14 +451,14 @@ def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | N
             for i in range(len(xb) - 1):  # each segment in the style of its stability
                 style = "-" if sb[i] and sb[i + 1] else "--"
                 ax.plot(xb[i : i + 2], yb[i : i + 2], style, color=colour, lw=1.2)
-            for label, (marker, mark_colour) in marks.items():
-                at = b["bifurcation"].values == label
+            for kind, (marker, mark_colour) in marks.items():
+                at = b["bifurcation"].values == kind
                 if at.any():
                     ax.plot(xb[at], yb[at], marker, color=mark_colour, ms=7,
-                            label=None if label in shown else label)
-                    shown.add(label)
+                            label=None if kind in shown else kind)
+                    shown.add(kind)
                     for xi, yi in zip(xb[at], yb[at]):
-                        ax.annotate(f"{label} {xi:.4g}", (xi, yi), textcoords="offset points", xytext=(4, 4),
+                        ax.annotate(f"{kind} {xi:.4g}", (xi, yi), textcoords="offset points", xytext=(4, 4),
                                     fontsize=7)
             if b is not branch:
                 ax.plot([], [], "-", color=colour, label=b.attrs.get("label", f"period-{b.attrs.get('periods', '?')} branch"))
@@ -617,8 +617,8 @@ def shift_figure(ds: xr.Dataset, path: str | Path) -> Path:
               (a["schedule_engage_s"], lock, "synchronising", "#f3e3c3"),
               (lock, lock + a["schedule_ramp_up_s"], "ramp-up", "#d8e8f3")]
     for ax in axes:
-        for t0, t1, label, colour in phases:
-            ax.axvspan(t0, t1, color=colour, lw=0, label=label if ax is axes[0] else None)
+        for t0, t1, phase, colour in phases:
+            ax.axvspan(t0, t1, color=colour, lw=0, label=phase if ax is axes[0] else None)
     ax = axes[0]
     for name, style in (("motor_speed", "-"), ("sleeve_speed", "--"), ("side_speed", "-"), ("pinion_speed", ":")):
         ax.plot(t, ds[name].values, style, lw=1, label=ds[name].attrs["long_name"])

@@ -228,3 +228,22 @@ def test_the_caption_is_short_and_drawn_at_the_bottom(tmp_path, drawn):
                     " · rpm 3000-6000 rpm (9)")
     (drawn_text,) = [t for t in drawn[0].texts if t.get_text() == text]
     assert drawn_text.get_position()[1] < 0.05 and drawn_text.get_fontsize() == 6
+
+
+def test_the_shift_figure_labels_its_axes_with_units(tmp_path, drawn):
+    t = np.linspace(0.0, 0.3, 50)
+    series = {k: ("time", np.sin(t), {"units": u, "long_name": k.replace("_", " ")}) for k, u in (
+        ("motor_speed", "rad/s"), ("sleeve_speed", "rad/s"), ("side_speed", "rad/s"), ("pinion_speed", "rad/s"),
+        ("motor_torque", "N m"), ("cone_torque", "N m"), ("output_torque", "N m"), ("X_stage", "1"),
+        ("X_final", "1"), ("force_stage", "N"), ("force_final", "N"))}
+    attrs = dict(model="twospeed shift", gear_from=1, gear_to=2, rpm=3000.0, synchronised=1, lock_time=0.12,
+                 sync_time=0.07, rigid_sync_time=0.07, torque_dip=3550.0, torque_hole=0.03,
+                 schedule_ramp_down_s=0.01, schedule_release_s=0.02, schedule_engage_s=0.05, schedule_ramp_up_s=0.05,
+                 peak_lock_force_stage=4e3, peak_lock_force_final=4e3, steady_mesh_force_stage=3e3,
+                 steady_mesh_force_final=3e3, param_backlash=1e-4, param_backlash_units="m")
+    ds = xr.Dataset(series, coords={"time": ("time", t, {"units": "s"})}, attrs=attrs)
+    p = plot.shift_figure(ds, tmp_path / "shift.png")
+    labels = _labels(drawn[0])
+    assert labels and all(UNIT.search(lab) for lab in labels), labels
+    assert "time (s)" in labels and "speed (rad/s)" in labels
+    assert "param_backlash=0.0001 m" in Image.open(p).info["Description"]
