@@ -35,7 +35,7 @@ FIG = ROOT / "docs" / "figures"
 
 def load(name):
     path = RES / f"{name}.nc" if name != "fig6" else ROOT / "results" / "fig6_accelerations.nc"
-    with xr.open_dataset(path, engine="scipy") as ds:
+    with xr.open_dataset(path) as ds:
         return ds.load()
 
 

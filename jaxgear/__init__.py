@@ -43,4 +43,4 @@ __all__ = [
     "number", "choice", "harmonics", "assemble", "static_equilibrium", "vector_field",
     "Simulation", "simulate", "bifurcation", "lyapunov", "sensitivity", "optimise", "shift",
 ]
-__version__ = "0.1.0"
+__version__ = "0.2.0"  # the source tree's; installed, jaxgear.io.provenance.version() reads the metadata

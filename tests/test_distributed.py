@@ -40,7 +40,7 @@ def _finish(proc, timeout=300):
 def _load(path):
     if str(path).endswith(".json"):
         return json.loads(open(path).read())
-    with xr.open_dataset(path, engine="scipy") as ds:
+    with xr.open_dataset(path) as ds:
         return ds.load()
 
 

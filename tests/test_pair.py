@@ -122,7 +122,7 @@ def test_cli_pair_lyapunov_map_and_optimise(tmp_path, capsys):
     quick = ["--transient-periods", "100", "--periods", "64"]
     assert main(["lyapunov", "--model", "gear_pair", "--param", "frequency", "--values", "0.6:1.3:3", *quick,
                  "--out", str(tmp_path / "l.nc")]) == 0
-    with xr.open_dataset(tmp_path / "l.nc", engine="scipy") as ds:
+    with xr.open_dataset(tmp_path / "l.nc") as ds:
         assert ds["mle"].dims == ("frequency",) and ds["mle"].attrs["units"] == "1/tau"
         assert float(ds["mle"][0]) < 0  # the linear branch at W = 0.6 decays at -zeta
     assert main(["map", "--model", "gear_pair", "--param", "frequency", "--values", "0.6:1.3:4", "--chunk", "2",

@@ -34,7 +34,7 @@ def test_an_existing_result_is_replaced_only_with_overwrite(tmp_path, capsys):
     assert main([*quick("4100"), "--out", str(out)]) == 2
     assert "exists: give --overwrite" in capsys.readouterr().err and out.read_bytes() == first
     assert main([*quick("4100"), "--out", str(out), "--overwrite"]) == 0
-    with xr.open_dataset(out, engine="scipy") as ds:
+    with xr.open_dataset(out) as ds:
         assert ds.attrs["rpm"] == 4100.0
     assert not list(tmp_path.glob(".*.part")) and not list(tmp_path.glob("*.lock"))
 
