@@ -28,11 +28,11 @@ OUT = Path("results/examples")
 def run(name, n):
     started = time.perf_counter()
     if name == "fig07_09":
-        ds = bifurcation(gear=1, rpm=np.linspace(1000, 20000, n), sweep="both")
+        ds = bifurcation(gear=1, rpm=np.linspace(1000, 20000, n), sweep="both", progress=True)
     elif name == "fig11_13":
-        ds = bifurcation(gear=2, rpm=np.linspace(1000, 20000, n), sweep="both")
+        ds = bifurcation(gear=2, rpm=np.linspace(1000, 20000, n), sweep="both", progress=True)
     elif name == "fig15":
-        ds = bifurcation(gear=2, rpm=11100.0, param="tvms_ratio", values=np.linspace(3.33, 20, n), sweep="both")
+        ds = bifurcation(gear=2, rpm=11100.0, param="tvms_ratio", values=np.linspace(3.33, 20, n), sweep="both", progress=True)
     else:
         raise SystemExit(f"unknown figure {name!r}: fig07_09, fig11_13 or fig15")
     elapsed = time.perf_counter() - started

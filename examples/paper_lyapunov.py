@@ -33,13 +33,14 @@ def run(name, n=None, m=None):
     started = time.perf_counter()
     if name == "fig16":
         ds = bifurcation(gear=2, rpm=np.linspace(1000, 20000, n or 200), param="bearing_stiffness",
-                         values=np.array([1e6, 3.5e7, 8e9]), lyapunov=True)
+                         values=np.array([1e6, 3.5e7, 8e9]), lyapunov=True, progress=True)
     elif name == "fig17":
         ds = bifurcation(gear=2, rpm=np.linspace(1000, 20000, n or 200), param="ste_amplitude",
-                         values=np.array([20e-6, 120e-6, 300e-6]), lyapunov=True)
+                         values=np.array([20e-6, 120e-6, 300e-6]), lyapunov=True, progress=True)
     elif name == "map":
         ds = bifurcation(gear=2, rpm=np.linspace(1000, 20000, n or 256), param="bearing_stiffness",
-                         values=np.geomspace(1e6, 8e9, m or 64), lyapunov=True, transient=60, periods=68)
+                         values=np.geomspace(1e6, 8e9, m or 64), lyapunov=True, transient=60, periods=68,
+                         progress=True)
     else:
         raise SystemExit(f"unknown figure {name!r}: fig16, fig17 or map")
     elapsed = time.perf_counter() - started

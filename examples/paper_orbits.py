@@ -35,7 +35,7 @@ def run(name):
     more = []
     if name == "pair":
         model = GearPair(GearPairParams(damping_ratio=0.05, mean_force=0.1, force_amplitude=0.02))
-        branch = follow_branch(model, "frequency", 1.2, 0.6, ds=0.02, ds_max=0.05)
+        branch = follow_branch(model, "frequency", 1.2, 0.6, ds=0.02, ds_max=0.05, progress=True)
         continued = time.perf_counter()
         sweep = bifurcation(model, param="frequency", values=np.linspace(0.6, 1.2, 121), sweep="both")
     elif name in ("gear1", "gear2"):
@@ -43,10 +43,11 @@ def run(name):
         start, stop = (12300.0, 14100.0) if gear == 1 else (17000.0, 15000.0)
         model = TwoSpeed(gear=gear, rpm=start)
         z = int(getattr(model.params, f"gear_teeth_{gear}"))
-        branch = follow_branch(model, "rpm", start, stop, periods=z, ds=0.02, ds_max=0.05, max_points=200)
+        branch = follow_branch(model, "rpm", start, stop, periods=z, ds=0.02, ds_max=0.05, max_points=200,
+                               progress=True)
         if gear == 1:  # the hysteresis band's other side: the impacting branch, from above the band down
             upper = follow_branch(TwoSpeed(gear=1, rpm=stop), "rpm", stop, start, periods=z, ds=0.02, ds_max=0.05,
-                                  max_points=200)
+                                  max_points=200, progress=True)
             upper.attrs["label"] = "impacting branch, from 14100 rpm"
             more.append(upper)
             # the exact dead zone's map is too rough at the band's edges for the corrector; with a smooth dead zone
@@ -57,12 +58,13 @@ def run(name):
                 k = int(np.argmin(np.abs(b["rpm"].values - near)))
                 r0 = float(b["rpm"].values[k])
                 end = follow_branch(smooth, "rpm", r0, toward, periods=z, steps=int(b.attrs["steps"]),
-                                    y0=b["section_state"].values[k], ds=0.01, ds_max=0.05, ds_min=1e-9, max_points=32)
+                                    y0=b["section_state"].values[k], ds=0.01, ds_max=0.05, ds_min=1e-9, max_points=32,
+                                    progress=True)
                 end.attrs["label"] = label
                 more.append(end)
         if gear == 2:  # the entry to chaos from below: the period-34 orbit from 3000 rpm up
             entry = follow_branch(TwoSpeed(gear=2, rpm=3000.0), "rpm", 3000.0, 4600.0, periods=z, ds=0.02,
-                                  ds_max=0.05, max_points=150)
+                                  ds_max=0.05, max_points=150, progress=True)
             entry.attrs["label"] = "from 3000 rpm up (the entry)"
             more.append(entry)
         if "period-doubling" in [str(lab) for lab in branch["bifurcation"].values]:

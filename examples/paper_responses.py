@@ -47,7 +47,7 @@ def main(root=ROOT):
     rows = []
     for fig, (gear, j, points) in FIGURES.items():
         rpm = np.array([r for r, _ in points])
-        ds = bifurcation(p, gear=gear, rpm=rpm, sweep="independent", lyapunov=True)
+        ds = bifurcation(p, gear=gear, rpm=rpm, sweep="independent", lyapunov=True, progress=True)
         name = jg.TwoSpeed(gear=gear).observables[j]
         f, axes = plt.subplots(1, len(points), figsize=(3.6 * len(points), 3.4), constrained_layout=True)
         for k, ((r, words), ax) in enumerate(zip(points, np.atleast_1d(axes))):

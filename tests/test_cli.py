@@ -17,7 +17,7 @@ def test_simulate_writes_dataset_and_figure(tmp_path, capsys):
     code = main(["simulate", "--gear", "2", "--rpm", "4246", *SHORT, "--set", "bearing_stiffness=5e7",
                  "--out", str(out), "--plot", str(fig)])
     assert code == 0
-    ds = xr.open_dataset(out, engine="scipy")
+    ds = xr.open_dataset(out)
     for name in ("ppv_Xm2", "rms_Xm2", "ppv_Xm0", "rms_Xm0", "Xm2", "Xm0", "poincare_Xm2", "spectrum_Xm2", "q"):
         assert name in ds, name
     assert ds.sizes["period"] == 34 and ds.sizes["time"] == 34 * 32
@@ -34,7 +34,7 @@ def test_simulate_writes_dataset_and_figure(tmp_path, capsys):
 def test_first_gear_names_its_mesh_xm1(tmp_path):
     out = tmp_path / "g1.nc"
     assert main(["simulate", "--gear", "1", "--rpm", "10000", *SHORT[:4], "--steps", "128", "--out", str(out)]) == 0
-    ds = xr.open_dataset(out, engine="scipy")
+    ds = xr.open_dataset(out)
     assert "ppv_Xm1" in ds and "ppv_Xm2" not in ds
 
 
@@ -86,7 +86,7 @@ def test_diverged_run_is_kept_and_flagged(tmp_path):
     )
     assert proc.returncode == 3
     assert proc.stderr.count("\n") == 1 and "diverged" in proc.stderr
-    ds = xr.open_dataset(out, engine="scipy")
+    ds = xr.open_dataset(out)
     assert ds.attrs["status"] == "diverged" and int(ds["status"]) == 1 and np.isnan(float(ds["ppv_Xm2"]))
 
 
@@ -95,7 +95,7 @@ def test_bifurcation_command_writes_dataset_and_figure(tmp_path, capsys):
     code = main(["bifurcation", "--gear", "2", "--rpm", "3000:3600:3", "--sweep", "both", "--transient-periods", "40",
                  "--periods", "34", "--out", str(out), "--plot", str(fig)])
     assert code == 0
-    ds = xr.open_dataset(out, engine="scipy")
+    ds = xr.open_dataset(out)
     assert ds["Xm2"].dims == ("direction", "rpm", "sample") and ds.sizes["sample"] == 34
     assert list(ds["direction"].values) == ["forward", "backward"]
     for name in ("ppv_Xm2", "rms_Xm2", "ppv_Xm0", "rms_Xm0", "regime", "status"):
@@ -108,13 +108,13 @@ def test_bifurcation_over_a_parameter_and_the_gear_pair(tmp_path):
     out = tmp_path / "tvms.nc"
     assert main(["bifurcation", "--rpm", "11100", "--param", "tvms_ratio", "--values", "5:20:3", "--transient-periods",
                  "30", "--periods", "34", "--out", str(out)]) == 0
-    ds = xr.open_dataset(out, engine="scipy")
+    ds = xr.open_dataset(out)
     assert ds["ppv_Xm2"].dims == ("tvms_ratio", "rpm")
     np.testing.assert_allclose(ds["tvms_ratio"].values, [5.0, 12.5, 20.0])
     gp = tmp_path / "gp.nc"
     assert main(["bifurcation", "--model", "gear_pair", "--param", "frequency", "--values", "0.5:1.5:5", "--sweep",
                  "forward", "--set", "damping_ratio=0.1", "--out", str(gp)]) == 0
-    ds = xr.open_dataset(gp, engine="scipy")
+    ds = xr.open_dataset(gp)
     assert ds["ppv_X"].dims == ("frequency",) and ds.attrs["param_damping_ratio"] == 0.1
 
 
@@ -153,7 +153,7 @@ def test_lyapunov_and_map_commands(tmp_path):
     out, fig = tmp_path / "mle.nc", tmp_path / "mle.png"
     assert main(["lyapunov", "--gear", "2", "--rpm", "3000:8000:2", "--transient-periods", "100", "--periods", "100",
                  "--out", str(out), "--plot", str(fig)]) == 0
-    ds = xr.open_dataset(out, engine="scipy")
+    ds = xr.open_dataset(out)
     assert ds["mle"].dims == ("rpm",) and ds["mle"].attrs["units"] == "1/s"
     assert ds["mle"].values[0] < 0 < ds["mle"].values[1]
     np.testing.assert_allclose(ds["mle_per_period"].values, ds["mle"].values * 60 / (86 * ds["rpm"].values))
@@ -161,7 +161,7 @@ def test_lyapunov_and_map_commands(tmp_path):
     out, fig = tmp_path / "map.nc", tmp_path / "map.png"
     assert main(["map", "--rpm", "3000:8000:2", "--param", "bearing_stiffness", "--values", "1e7:1e8:2:log",
                  "--transient-periods", "60", "--periods", "60", "--out", str(out), "--plot", str(fig)]) == 0
-    ds = xr.open_dataset(out, engine="scipy")
+    ds = xr.open_dataset(out)
     assert ds["mle"].dims == ("bearing_stiffness", "rpm")
     assert fig.stat().st_size > 10_000
 

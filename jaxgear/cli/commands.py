@@ -24,7 +24,9 @@ from typer.exceptions import Abort, TyperException
 from jaxgear.cli.options import (MAX_AXIS_POINTS, ConfigOpt, GearOpt, ModelOpt, OutOpt, ParamOpt, PeriodsOpt, PlotOpt,
                                  SetOpt, StepsOpt, StrictOpt, TransientOpt, ValuesOpt, check_image, load_model,
                                  load_params, parse_axis)
+from jaxgear import progress as reporting
 from jaxgear.io.files import OutputError, check_outputs, lock, release_all, write_atomic, written
+from jaxgear.io.provenance import set_command_line, version
 from jaxgear.models.base import check_distinct
 from jaxgear.params import ParameterError
 from jaxgear.placement.devices import WaitError
@@ -53,8 +55,16 @@ app = typer.Typer(
 OverwriteOpt = typer.Option(False, "--overwrite", help="Replace outputs that exist (otherwise an existing file is refused).")
 
 
+def _show_version(value: bool) -> None:
+    if value:
+        typer.echo(f"jaxgear {version()}")
+        raise typer.Exit()
+
+
 @app.callback()
 def setup(
+    show_version: bool = typer.Option(False, "--version", callback=_show_version, is_eager=True, help="Print jaxgear's version and exit."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress display (also accepted after the command). Without a terminal only a one-line summary is printed at the end."),
     devices: Optional[int] = typer.Option(None, "--devices", help="XLA devices this host is split into (default: one per core; a GPU is used when present)."),
     distributed: bool = typer.Option(False, "--distributed", help="Join a multi-process run (jax.distributed): from the cluster's environment, or from the three options below."),
     coordinator: Optional[str] = typer.Option(None, "--coordinator", help="Distributed: host:port of process 0."),
@@ -64,6 +74,8 @@ def setup(
 ):
     """Placement of the work, before any command computes (see docs/performance.md)."""
     from jaxgear import placement
+
+    reporting.quiet(quiet)
     from jaxgear.placement import devices as placement_devices
 
     placement.configure(devices, strict=devices is not None or "JAXGEAR_DEVICES" in os.environ)
@@ -89,6 +101,18 @@ def _plot(figure: str, data, plot) -> None:
 
         getattr(figures, figure)(data, plot)
         typer.echo(f"wrote {plot}")
+
+
+def _progress() -> bool:
+    """Whether this command shows progress (on stderr: a live bar in a terminal, else one line at the end)."""
+    return not reporting.is_quiet()
+
+
+@contextlib.contextmanager
+def _working(label: str):
+    """A spinner with the elapsed time for work of unknown length (one simulation, a shift)."""
+    with reporting.Progress(label, None, "points", enabled=_progress()) as bar:
+        yield bar
 
 
 def _speeds(text: Optional[str]):
@@ -175,8 +199,9 @@ def simulate(
         m.check_objective(name)
     with _writing({"--out": out, "--plot": plot}, [config, _model_file(model)], overwrite=overwrite,
                   kinds={"--out": NC, "--plot": FIG}):
-        sim = run(m, transient=transient_periods, periods=periods, steps=steps, samples_per_period=samples,
-                  solver=solver, adaptive=adaptive, rtol=rtol, atol=atol)
+        with _working(f"simulate {m.label()}"):
+            sim = run(m, transient=transient_periods, periods=periods, steps=steps, samples_per_period=samples,
+                      solver=solver, adaptive=adaptive, rtol=rtol, atol=atol)
         n_transient = int(m.default_transient()) if transient_periods is None else transient_periods
         ds = simulation_dataset(sim, solver=solver, adaptive=adaptive, rtol=rtol, atol=atol,
                                 transient_periods=n_transient)
@@ -232,7 +257,7 @@ def bifurcation(
     with _writing({"--out": out, "--plot": plot}, [config, _model_file(model)], overwrite=overwrite,
                   kinds={"--out": NC, "--plot": FIG}):
         ds = run(m, rpm=speeds, param=param, values=axis, sweep=sweep, transient=transient_periods, periods=periods,
-                 steps=steps, chunks=chunks, overlap=overlap, members=members, lyapunov=lyapunov)
+                 steps=steps, chunks=chunks, overlap=overlap, members=members, lyapunov=lyapunov, progress=_progress())
         write_netcdf(ds, out)
         typer.echo(f"{ds.attrs['n_points']} points ({sweep}) in {ds.attrs['elapsed_s']:.1f} s; "
                    f"{ds.attrs['n_failed']} failed; wrote {out}")
@@ -310,7 +335,7 @@ def continuation_command(
     with _writing({"--out": out, "--plot": plot, "--doubled-out": doubled_out}, [config, _model_file(model)],
                   overwrite=overwrite, kinds={"--out": NC, "--plot": FIG, "--doubled-out": NC}):
         ds = follow_branch(m, axis, a, b, periods=period, steps=steps, transient=transient_periods,
-                           ds=min(0.1, 1.0 / n), ds_min=ds_min, max_points=max_points)
+                           ds=min(0.1, 1.0 / n), ds_min=ds_min, max_points=max_points, progress=_progress())
         write_netcdf(ds, out)
         found = [f"{lab} at {v:.6g}" for lab, v in zip(ds["bifurcation"].values, ds[ds.attrs["param"]].values) if lab]
         typer.echo(f"{ds.sizes['point']} orbits; {', '.join(found) or 'no bifurcation'}; "
@@ -328,7 +353,8 @@ def continuation_command(
                     at = float(ds[axis].values[labels.index("period-doubling")])
                     stop = min(a, b) if born.value < at else max(a, b)  # on to the end of the range it is born toward
                     ds2 = follow_branch(m, axis, born.value, stop, periods=2 * period, steps=int(ds.attrs["steps"]),
-                                        y0=born.state, ds=min(0.1, 1.0 / n), ds_min=ds_min, max_points=max_points)
+                                        y0=born.state, ds=min(0.1, 1.0 / n), ds_min=ds_min, max_points=max_points,
+                                        progress=_progress())
                     write_netcdf(ds2, doubled_out)
                     more.append(ds2)
                     found2 = [f"{lab} at {v:.6g}" for lab, v in zip(ds2["bifurcation"].values, ds2[axis].values) if lab]
@@ -367,7 +393,7 @@ def chaos_map(
     plot: Optional[Path] = typer.Option(None, "--plot", help="Colour map of the exponent, chaotic region outlined."),
     strict: bool = StrictOpt,
     chunk: Optional[int] = typer.Option(None, "--chunk", help="Values of the parameter per stored chunk (default: rows of about 4096 points)."),
-    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted map from its stored chunks (<out>.parts/)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted map from its stored chunks (the zarr store <out>.zarr)."),
     overwrite: bool = OverwriteOpt,
 ):
     """Map of the maximal Lyapunov exponent over (parameter x speed): mle over (NAME, rpm).
@@ -396,7 +422,7 @@ def chaos_map(
 
     def run(part):
         return sweep(m, rpm=speeds, param=param, values=part, sweep="independent", transient=transient_periods,
-                     periods=periods, steps=steps, lyapunov=True)
+                     periods=periods, steps=steps, lyapunov=True, progress=_progress())
 
     settings = dict(model=m.name, options=m.options(), rpm=None if speeds is None else speeds.tolist(), param=param,
                     transient=transient_periods, periods=periods, steps=steps, params=m.params.to_dict())
@@ -405,7 +431,7 @@ def chaos_map(
         chunk = max(1, math.ceil(CHUNK_POINTS / per_row))
     with _writing({"--out": out, "--plot": plot}, [config, _model_file(model)], overwrite=overwrite,
                   kinds={"--out": NC, "--plot": FIG}):
-        ds = run_chunked(run, param, axis_values, per_row, chunk, out, settings, resume=resume)
+        ds = run_chunked(run, param, axis_values, per_row, chunk, out, settings, resume=resume, progress=_progress())
         if ds is None:  # a distributed run's other processes: process 0 holds and writes the map
             return
         typer.echo(f"{ds.attrs['n_points']} points in {ds.attrs['chunks']} chunks, {ds.attrs['elapsed_s']:.1f} s of "
@@ -450,7 +476,7 @@ def sensitivity_command(
     with _writing({"--out": out}, [config, _model_file(model)], overwrite=overwrite, kinds={"--out": JSON}):
         res = sensitivity(m, rpm=speeds, objective=objective, parameters=names, method=method, mode=mode,
                           check=not no_check, members=members, step=step, transient=transient_periods,
-                          periods=periods, steps=steps)
+                          periods=periods, steps=steps, progress=_progress())
         if out is not None and _leader():
             write_json(res.to_dict(), out)
     typer.echo(f"{res.objective} {res.where()} = {res.value:.12g}  [{res.method}; regimes: "
@@ -506,8 +532,8 @@ def optimise_command(
     with _writing({"--out": out, "--plot": plot}, [config, _model_file(model)], overwrite=overwrite,
                   kinds={"--out": JSON, "--plot": FIG}):
         res = optimise(m, rpm=speeds, objective=objective, parameters=tuple(param), bounds=box, starts=starts,
-                       max_evaluations=max_evaluations, progress=show, transient=transient_periods, periods=periods,
-                       steps=steps)
+                       max_evaluations=max_evaluations, on_evaluation=show, progress=_progress(),
+                       transient=transient_periods, periods=periods, steps=steps)
         if _leader():
             write_json(res.to_dict(), out)
         if res.history:
@@ -548,7 +574,8 @@ def shift_command(
     p = load_params("twospeed", config, sets)
     plan = parse_schedule(schedule)
     with _writing({"--out": out, "--plot": plot}, [config], overwrite=overwrite, kinds={"--out": NC, "--plot": FIG}):
-        res = shift(p, gear_from=gear_from, gear_to=gear_to, rpm=rpm, schedule=plan if schedule else None)
+        with _working(f"shift {gear_from} -> {gear_to} at {rpm:g} rpm"):
+            res = shift(p, gear_from=gear_from, gear_to=gear_to, rpm=rpm, schedule=plan if schedule else None)
         ds = shift_dataset(res, p)
         write_netcdf(ds, out)
         typer.echo(res.summary())
@@ -578,7 +605,8 @@ def accelerations_command(
     p = load_params("twospeed", config, set_)
     speeds = parse_axis(rpm, "--rpm")
     with _writing({"--out": out, "--plot": plot}, [config], overwrite=overwrite, kinds={"--out": NC, "--plot": FIG}):
-        ds = shaft_accelerations(p, gears=gear, rpm=speeds)
+        with _working(f"shaft accelerations over {len(speeds)} speeds"):
+            ds = shaft_accelerations(p, gears=gear, rpm=speeds)
         write_netcdf(ds, out)
         _plot("accelerations_figure", ds, plot)
     for g in ds["gear"].values:
@@ -592,11 +620,12 @@ def accelerations_command(
 
 
 def _kept() -> str:
-    files = written()
-    if not files:
+    from jaxgear.io.store import in_progress
+
+    files, stores = written(), in_progress()
+    if not files and not stores:
         return "nothing was written"
-    stores = sorted({str(Path(f).parent) for f in files if Path(f).parent.name.endswith(".parts")})
-    note = f"kept {len(files)} file(s) written before it: {', '.join(files[-3:])}"
+    note = f"kept {len(files)} file(s) written before it: {', '.join(files[-3:])}" if files else "no file written"
     if stores:
         note += f"; the finished chunks stay in {stores[0]}: --resume continues the map"
     return note
@@ -611,6 +640,7 @@ def main(argv: list[str] | None = None) -> int:
     released, and exit code 130.
     """
     result: dict = {}
+    set_command_line(list(sys.argv[1:] if argv is None else argv))
     if threading.current_thread() is threading.main_thread():
         # from here on Ctrl-C is a KeyboardInterrupt in the wait below (jaxgear.interrupt ended the process till now)
         signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -651,10 +681,23 @@ def _check_repeats(argv: list[str]) -> None:
         seen.add(name)
 
 
+def _quiet_first(args: list[str]) -> list[str]:
+    """`--quiet` is an option of jaxgear itself; given after the command it is moved before it (not past `--`)."""
+    end = args.index("--") if "--" in args else len(args)
+    if "--quiet" not in args[1:end]:
+        return args
+    return ["--quiet"] + [a for i, a in enumerate(args) if not (a == "--quiet" and i < end)]
+
+
 def _run(argv: list[str] | None) -> int:
     try:
-        _check_repeats(list(sys.argv[1:] if argv is None else argv))
-        code = app(args=argv, prog_name="jaxgear", standalone_mode=False)
+        args = list(sys.argv[1:] if argv is None else argv)
+        _check_repeats(args)
+        # the command's own task: it prints the summaries of its work at the end, and nothing when the command fails
+        with reporting.Progress("jaxgear", summary_only=True) as command:
+            code = app(args=_quiet_first(args), prog_name="jaxgear", standalone_mode=False)
+            if code not in (None, 0):  # click returns an Exit's code here: the command's own line says what failed
+                command.inner.clear()
     except typer.Exit as e:
         return e.exit_code
     except (Abort, KeyboardInterrupt):

@@ -1,9 +1,11 @@
-"""Results to files and the terminal: datasets, netCDF, JSON, the chunked store of a long map, progress.
+"""Results to files: datasets, netCDF-4, JSON, the zarr store of a long map, provenance.
 
 * `datasets`: a simulation's and a shift's results as labelled `xarray.Dataset`s.
 * `netcdf`, `jsonfile`: atomic writes (a temporary file, then rename); process 0 only.
-* `store`: a long map run in stored chunks, resumable after a kill (`run_chunked`).
-* `progress`: points done of all, rate, ETA, on stderr.
+* `store`: a long map run in chunks into a zarr store, resumable after a kill (`run_chunked`).
+* `provenance`: the version, command line and time every result file carries.
+
+(Progress on the terminal is `jaxgear.progress`, used by the studies below this layer too.)
 """
 
 from jaxgear.io.datasets import shift_dataset, simulation_dataset

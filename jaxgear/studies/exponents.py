@@ -121,13 +121,15 @@ def two_trajectory(f, y0, args, *, dt: float, t_transient: float, t_total: float
 
 
 def lyapunov(model=None, *, gear: int | None = None, rpm=None, param: str | None = None, values=None,
-             transient: int | None = None, periods: int | None = None, steps: int | None = None) -> xr.Dataset:
+             transient: int | None = None, periods: int | None = None, steps: int | None = None,
+             progress: bool = False) -> xr.Dataset:
     """The maximal Lyapunov exponent of a model: at its operating point, or over speeds and/or a parameter.
 
     Every point from the model's initial state (the sweep engine, `lyapunov=True`): `mle` (per
     unit of the model's time), `mle_per_period`, `regime` ('chaotic' where the model's
     threshold says so), with the Poincare samples and PPV/RMS of the same run. Without `rpm`
-    and `param`, the one point the model is at (a Dataset of scalars).
+    and `param`, the one point the model is at (a Dataset of scalars). `progress`: points done,
+    rate and ETA on stderr (`jaxgear.progress`).
     """
     from jaxgear.models import as_model
     from jaxgear.studies.sweep import bifurcation
@@ -140,7 +142,7 @@ def lyapunov(model=None, *, gear: int | None = None, rpm=None, param: str | None
         param = m.differentiable_parameters()[0]
         values = [float(getattr(m.params, param))]
     ds = bifurcation(m, rpm=rpm, param=param, values=values, sweep="independent", transient=transient,
-                     periods=periods, steps=steps, lyapunov=True)
+                     periods=periods, steps=steps, lyapunov=True, progress=progress)
     if single:
         ds = ds.isel({d: 0 for d in ds["mle"].dims}).drop_vars([c for c in ds.coords if c != "sample"])
     return ds

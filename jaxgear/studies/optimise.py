@@ -29,6 +29,7 @@ import numpy as np
 
 from jaxgear.models import as_model
 from jaxgear.params import ParameterError, check_integer
+from jaxgear.progress import Progress
 from jaxgear.studies import objectives
 from jaxgear.studies.sensitivity import FORWARD_LIMIT, regularity
 
@@ -87,8 +88,9 @@ class _Budget(Exception):
 def optimise(model=None, *, gear: int | None = None, rpm=None, objective: str | None = None,
              parameters: tuple[str, ...] = ("bearing_stiffness",), bounds: dict, starts: int = 1,
              max_evaluations: int = 30, tolerance: float = 1e-6, check: bool = True,
-             progress: Callable[[dict], None] | None = None, transient: int | None = None,
-             periods: int | None = None, steps: int | None = None) -> Optimisation:
+             progress: bool | Callable[[dict], None] = False, transient: int | None = None,
+             periods: int | None = None, steps: int | None = None,
+             on_evaluation: Callable[[dict], None] | None = None) -> Optimisation:
     """Minimise `objective` over the band `rpm` by tuning `parameters` within `bounds` (log space, L-BFGS-B).
 
     Arguments:
@@ -101,11 +103,15 @@ def optimise(model=None, *, gear: int | None = None, rpm=None, objective: str | 
             log-spaced points spanning the box, and searches from the best of them.
         max_evaluations: budget of evaluations in all (scouts included).
         tolerance: stop when the relative decrease of J per iteration falls below it.
-        progress: called with each history entry (the CLI prints them).
+        progress: True shows the evaluations done of the budget, the rate and the best J so far
+            on stderr (`jaxgear.progress`); a callable is taken as `on_evaluation` (as before).
+        on_evaluation: called with each history entry (the CLI prints them).
         transient, periods, steps: as `simulate`.
     """
     from scipy.optimize import minimize
 
+    if callable(progress):
+        on_evaluation, progress = progress, False
     t_start = time.perf_counter()
     model = as_model(model, gear=gear)
     objective = model.default_objective() if objective is None else objective
@@ -139,112 +145,114 @@ def optimise(model=None, *, gear: int | None = None, rpm=None, objective: str | 
                              "its bounds")
     if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance > 0):
         raise ParameterError(f"tolerance = {tolerance!r} is not allowed: must be a finite number > 0")
-    band = objectives.make_band(model, rpm, transient=transient, periods=periods, steps=steps)
-    lo = np.array([float(bounds[n][0]) for n in names])
-    hi = np.array([float(bounds[n][1]) for n in names])
-    span = np.log(hi / lo)
-    mode = "forward" if len(names) <= FORWARD_LIMIT else "reverse"
-    warnings: list[str] = []
-    history: list[dict] = []
+    with Progress(f"optimise {objective}", max_evaluations, "evaluations", enabled=progress) as bar:
+        band = objectives.make_band(model, rpm, transient=transient, periods=periods, steps=steps)
+        lo = np.array([float(bounds[n][0]) for n in names])
+        hi = np.array([float(bounds[n][1]) for n in names])
+        span = np.log(hi / lo)
+        mode = "forward" if len(names) <= FORWARD_LIMIT else "reverse"
+        warnings: list[str] = []
+        history: list[dict] = []
 
-    def values_of(w):
-        return np.clip(lo * np.exp(w), lo, hi)
+        def values_of(w):
+            return np.clip(lo * np.exp(w), lo, hi)
 
-    def record(theta, J, grad_p, phase):
-        entry = dict(evaluation=len(history) + 1, phase=phase, values=theta, objective=J,
-                     gradient=None if grad_p is None else dict(zip(names, grad_p.tolist())))
-        history.append(entry)
-        if progress is not None:
-            progress(entry)
+        def record(theta, J, grad_p, phase):
+            entry = dict(evaluation=len(history) + 1, phase=phase, values=theta, objective=J,
+                         gradient=None if grad_p is None else dict(zip(names, grad_p.tolist())))
+            history.append(entry)
+            bar.advance(1, note=f"best J = {min(h['objective'] for h in history):.6g}")
+            if on_evaluation is not None:
+                on_evaluation(entry)
 
-    def evaluate(w):
-        p = values_of(w)
-        theta = dict(zip(names, p.tolist()))
-        v, ok, g = objectives.band_values(model, band, objective, theta, mode=mode)
-        if not ok.all():
-            bad = ", ".join(f"{r:g} rpm" for r in band.rpm[~ok]) if model.speed_axis else model.label()
-            raise _Diverged(f"the simulation diverged at {bad} with {theta}")
-        J = float(np.mean(v))
-        grad_p = np.array([float(np.mean(g[n])) for n in names])
-        if not np.all(np.isfinite(grad_p)):
-            raise _Diverged(f"the gradient overflowed at {theta} (chaotic motion? see jaxgear sensitivity)")
-        record(theta, J, grad_p, "search")
-        return J, grad_p * p  # dJ/dw, w = ln(p / lo)
+        def evaluate(w):
+            p = values_of(w)
+            theta = dict(zip(names, p.tolist()))
+            v, ok, g = objectives.band_values(model, band, objective, theta, mode=mode)
+            if not ok.all():
+                bad = ", ".join(f"{r:g} rpm" for r in band.rpm[~ok]) if model.speed_axis else model.label()
+                raise _Diverged(f"the simulation diverged at {bad} with {theta}")
+            J = float(np.mean(v))
+            grad_p = np.array([float(np.mean(g[n])) for n in names])
+            if not np.all(np.isfinite(grad_p)):
+                raise _Diverged(f"the gradient overflowed at {theta} (chaotic motion? see jaxgear sensitivity)")
+            record(theta, J, grad_p, "search")
+            return J, grad_p * p  # dJ/dw, w = ln(p / lo)
 
-    current = np.array([float(getattr(model.params, n)) for n in names])
-    if np.any((current < lo) | (current > hi)):
-        warnings.append("the initial values lie outside the bounds; the search starts from the nearest bound")
-    w0 = np.log(np.clip(current, lo, hi) / lo)
-    start = w0
-    if starts > 1:
-        # Scouts: the current design and log-spaced ones over the box, J only, in one batched call.
-        grid = np.linspace(0.0, 1.0, starts - 1)[:, None] * span[None, :] if starts > 2 else span[None, :] * 0.5
-        scouts = np.concatenate([w0[None, :], np.atleast_2d(grid)])
-        lanes = {n: values_of(scouts)[:, i] for i, n in enumerate(names)}
-        v, ok, _ = objectives.band_values(model, band, objective, lanes, mode="lanes")
-        J_scout = np.where(ok.all(axis=0), v.mean(axis=0), np.inf)
-        for k in range(len(scouts)):
-            record({n: float(lanes[n][k]) for n in names}, float(J_scout[k]), None, "scout")
-        start = scouts[int(np.argmin(J_scout))]
-        J0 = float(J_scout[0])
-    else:
-        J0 = None
-    cache: dict = {}
+        current = np.array([float(getattr(model.params, n)) for n in names])
+        if np.any((current < lo) | (current > hi)):
+            warnings.append("the initial values lie outside the bounds; the search starts from the nearest bound")
+        w0 = np.log(np.clip(current, lo, hi) / lo)
+        start = w0
+        if starts > 1:
+            # Scouts: the current design and log-spaced ones over the box, J only, in one batched call.
+            grid = np.linspace(0.0, 1.0, starts - 1)[:, None] * span[None, :] if starts > 2 else span[None, :] * 0.5
+            scouts = np.concatenate([w0[None, :], np.atleast_2d(grid)])
+            lanes = {n: values_of(scouts)[:, i] for i, n in enumerate(names)}
+            v, ok, _ = objectives.band_values(model, band, objective, lanes, mode="lanes")
+            J_scout = np.where(ok.all(axis=0), v.mean(axis=0), np.inf)
+            for k in range(len(scouts)):
+                record({n: float(lanes[n][k]) for n in names}, float(J_scout[k]), None, "scout")
+            start = scouts[int(np.argmin(J_scout))]
+            J0 = float(J_scout[0])
+        else:
+            J0 = None
+        cache: dict = {}
 
-    scale: list = []
+        scale: list = []
 
-    def fun(w):
-        # J / J_start: the gradient becomes the log-sensitivity d ln J / d ln p, of order 1, so the
-        # quasi-Newton model's first (identity-Hessian) step is a sensible change of p.
-        key = tuple(np.round(w, 14))
-        if key not in cache:
-            if len(cache) >= budget:  # scipy's maxfun may be overrun inside a line search; the budget may not
-                raise _Budget()
-            J, g = evaluate(w)
-            if not scale:
-                scale.append(abs(J) if J != 0 else 1.0)
-            cache[key] = (J / scale[0], g / scale[0])
-        return cache[key]
+        def fun(w):
+            # J / J_start: the gradient becomes the log-sensitivity d ln J / d ln p, of order 1, so the
+            # quasi-Newton model's first (identity-Hessian) step is a sensible change of p.
+            key = tuple(np.round(w, 14))
+            if key not in cache:
+                if len(cache) >= budget:  # scipy's maxfun may be overrun inside a line search; the budget may not
+                    raise _Budget()
+                J, g = evaluate(w)
+                if not scale:
+                    scale.append(abs(J) if J != 0 else 1.0)
+                cache[key] = (J / scale[0], g / scale[0])
+            return cache[key]
 
-    # w = ln(p / lo): L-BFGS-B's first trial step has unit length, i.e. a factor e on p.
-    budget = max(1, max_evaluations - (starts if starts > 1 else 0))
-    diverged = False
-    try:
-        res = minimize(fun, start, jac=True, method="L-BFGS-B", bounds=[(0.0, float(s_)) for s_ in span],
-                       options=dict(maxfun=budget, ftol=tolerance, gtol=1e-12, maxcor=10))
-        end, J_end, message, success = res.x, float(res.fun) * scale[0], str(res.message), bool(res.success)
-    except (_Diverged, _Budget) as err:
-        diverged = isinstance(err, _Diverged)
-        searched = [h for h in history if h["phase"] == "search"]
-        if searched:
-            last = min(searched, key=lambda h: h["objective"])
-            end = np.log(np.array([last["values"][n] for n in names]) / lo)
-            J_end = last["objective"]
-        else:  # the very first evaluation diverged: the result says so, at the start
-            end, J_end = start, math.nan
-        success = False
-        message = str(err) if diverged else f"STOP: the budget of {max_evaluations} evaluations is spent"
-        if diverged:
-            warnings.append(f"{err}; choose other bounds or more --steps")
-    if J0 is None:
-        J0 = history[0]["objective"] if history else math.nan
-    best = (end, J_end)
-    initial_values = dict(zip(names, values_of(w0).tolist()))
-    final_values = dict(zip(names, values_of(best[0]).tolist()))
-    regimes = {"initial": ["unchecked"] * len(band.rpm), "final": ["unchecked"] * len(band.rpm)}
-    if check and math.isfinite(J_end):
-        regimes["initial"] = regularity(model.replace(**initial_values), band)[0]
-        regimes["final"] = regularity(model.replace(**final_values), band)[0]
-        for when in ("initial", "final"):
-            where = [f"{r:g} rpm" for r in band.rpm] if model.speed_axis else [model.label()]
-            chaotic = [w for w, g in zip(where, regimes[when]) if g == "chaotic"]
-            if chaotic:
-                warnings.append(f"the {when} design is chaotic at {', '.join(chaotic)}: gradients there are "
-                                f"not meaningful (see jaxgear sensitivity --method ensemble)")
-    return Optimisation(objective=objective, model=model.name, gear=model.options().get("gear"),
-                        rpm=band.rpm.tolist() if model.speed_axis else [], parameters=names,
-                        bounds={n: [float(a), float(b)] for n, a, b in zip(names, lo, hi)},
-                        initial=dict(values=initial_values, objective=J0), final=dict(values=final_values,
-                        objective=best[1]), history=history, evaluations=len(history), success=success,
-                        message=message, regimes=regimes, warnings=warnings, diverged=diverged,
-                        seconds=time.perf_counter() - t_start)
+        # w = ln(p / lo): L-BFGS-B's first trial step has unit length, i.e. a factor e on p.
+        budget = max(1, max_evaluations - (starts if starts > 1 else 0))
+        diverged = False
+        try:
+            res = minimize(fun, start, jac=True, method="L-BFGS-B", bounds=[(0.0, float(s_)) for s_ in span],
+                           options=dict(maxfun=budget, ftol=tolerance, gtol=1e-12, maxcor=10))
+            end, J_end, message, success = res.x, float(res.fun) * scale[0], str(res.message), bool(res.success)
+        except (_Diverged, _Budget) as err:
+            diverged = isinstance(err, _Diverged)
+            searched = [h for h in history if h["phase"] == "search"]
+            if searched:
+                last = min(searched, key=lambda h: h["objective"])
+                end = np.log(np.array([last["values"][n] for n in names]) / lo)
+                J_end = last["objective"]
+            else:  # the very first evaluation diverged: the result says so, at the start
+                end, J_end = start, math.nan
+            success = False
+            message = str(err) if diverged else f"STOP: the budget of {max_evaluations} evaluations is spent"
+            if diverged:
+                warnings.append(f"{err}; choose other bounds or more --steps")
+        if J0 is None:
+            J0 = history[0]["objective"] if history else math.nan
+        best = (end, J_end)
+        initial_values = dict(zip(names, values_of(w0).tolist()))
+        final_values = dict(zip(names, values_of(best[0]).tolist()))
+        regimes = {"initial": ["unchecked"] * len(band.rpm), "final": ["unchecked"] * len(band.rpm)}
+        if check and math.isfinite(J_end):
+            regimes["initial"] = regularity(model.replace(**initial_values), band)[0]
+            regimes["final"] = regularity(model.replace(**final_values), band)[0]
+            for when in ("initial", "final"):
+                where = [f"{r:g} rpm" for r in band.rpm] if model.speed_axis else [model.label()]
+                chaotic = [w for w, g in zip(where, regimes[when]) if g == "chaotic"]
+                if chaotic:
+                    warnings.append(f"the {when} design is chaotic at {', '.join(chaotic)}: gradients there are "
+                                    f"not meaningful (see jaxgear sensitivity --method ensemble)")
+        return Optimisation(objective=objective, model=model.name, gear=model.options().get("gear"),
+                            rpm=band.rpm.tolist() if model.speed_axis else [], parameters=names,
+                            bounds={n: [float(a), float(b)] for n, a, b in zip(names, lo, hi)},
+                            initial=dict(values=initial_values, objective=J0), final=dict(values=final_values,
+                            objective=best[1]), history=history, evaluations=len(history), success=success,
+                            message=message, regimes=regimes, warnings=warnings, diverged=diverged,
+                            seconds=time.perf_counter() - t_start)

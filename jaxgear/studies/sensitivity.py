@@ -40,6 +40,7 @@ import numpy as np
 
 from jaxgear.models import Model, as_model
 from jaxgear.params import ParameterError, check_integer, field_info
+from jaxgear.progress import Progress
 from jaxgear.studies import objectives
 
 __all__ = ["Sensitivity", "sensitivity", "regularity", "METHODS", "MODES", "FORWARD_LIMIT"]
@@ -98,7 +99,7 @@ class Sensitivity(eqx.Module):
         return f"of {self.model}"
 
 
-def regularity(model: Model, band: objectives.Band):
+def regularity(model: Model, band: objectives.Band, progress: bool = False):
     """Regime and maximal Lyapunov exponent at each point of `band`, with its settings.
 
     One call of the sweep engine with the exponent over the whole band: its defaults per point
@@ -108,7 +109,7 @@ def regularity(model: Model, band: objectives.Band):
 
     steps, transient, periods = band.overrides
     rpm = band.rpm if model.speed_axis is not None else None
-    ds = lyapunov(model, rpm=rpm, steps=steps, transient=transient, periods=periods)
+    ds = lyapunov(model, rpm=rpm, steps=steps, transient=transient, periods=periods, progress=progress)
     return [str(r) for r in np.atleast_1d(ds["regime"].values)], np.atleast_1d(np.asarray(ds["mle"].values))
 
 
@@ -122,7 +123,8 @@ def _zero_step(unit: str, model: Model, step: float) -> float:
 def sensitivity(model=None, *, gear: int | None = None, rpm=None, objective: str | None = None,
                 parameters: list[str] | None = None, method: str = "tangent", mode: str = "auto",
                 check: bool = True, members: int = 8, step: float = 0.05, seed: int = 0,
-                transient: int | None = None, periods: int | None = None, steps: int | None = None) -> Sensitivity:
+                transient: int | None = None, periods: int | None = None, steps: int | None = None,
+                progress: bool = False) -> Sensitivity:
     """The gradient of `objective`, averaged over the band `rpm`, with respect to `parameters`.
 
     Arguments:
@@ -138,6 +140,8 @@ def sensitivity(model=None, *, gear: int | None = None, rpm=None, objective: str
             point withholds the gradient (trusted=False, a warning naming the points).
         members, step, seed: the ensemble's size, relative step (log space) and PRNG seed.
         transient, periods, steps: as `simulate` (its defaults when None).
+        progress: show the stages (regularity check, derivative) with their time on stderr
+            (`jaxgear.progress`; the check's sweep shows its points).
     """
     model = as_model(model, gear=gear)
     objective = model.default_objective() if objective is None else objective
@@ -167,8 +171,20 @@ def sensitivity(model=None, *, gear: int | None = None, rpm=None, objective: str
     info = field_info(type(model.params))
     warnings: list[str] = []
     regimes, mle = (["unchecked"] * len(band.rpm), np.full(len(band.rpm), np.nan))
-    if check:
-        regimes, mle = regularity(model, band)
+    with Progress(f"sensitivity of {objective}", 1 + int(check), "stages", enabled=progress) as bar:
+        if check:
+            bar.note("regularity check (Lyapunov exponents)")
+            regimes, mle = regularity(model, band, progress)
+            bar.advance(1)
+        bar.note(f"derivative ({method})")
+        result = _derivatives(model, band, objective, names, method, mode, members, step, seed, info, regimes, mle,
+                              warnings)
+        bar.advance(1, note="")
+    return result
+
+
+def _derivatives(model, band, objective, names, method, mode, members, step, seed, info, regimes, mle, warnings):
+    """The derivative of the band-averaged objective (tangent or ensemble), as a `Sensitivity`."""
     point_names = [f"{r:g} rpm" for r in band.rpm] if model.speed_axis else [model.label()]
     chaotic = [w for w, g in zip(point_names, regimes) if g == "chaotic"]
     theta = {n: float(getattr(model.params, n)) for n in names}

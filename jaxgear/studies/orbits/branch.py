@@ -42,6 +42,7 @@ import xarray as xr
 from jaxgear import integrate
 from jaxgear.models import Model
 from jaxgear.params import ParameterError
+from jaxgear.progress import Progress
 from jaxgear.studies.orbits.shooting import _point, map_and_jacobian, multipliers, neutral_basis, settle, shoot
 
 __all__ = ["follow_branch", "orbit_measures", "LABELS"]
@@ -133,7 +134,7 @@ def _tests(p: _Point, margins):
 def follow_branch(model: Model, name: str, start: float, stop: float, *, periods: int = 1, steps: int | None = None,
                   y0=None, transient: int | None = None, ds: float = 0.02, ds_min: float = 1e-5, ds_max: float = 0.1,
                   max_points: int = 500, tol: float = 1e-10, locate: bool = True,
-                  locate_tol: float = 1e-4) -> xr.Dataset:
+                  locate_tol: float = 1e-4, progress: bool = False) -> xr.Dataset:
     """The branch of period-`periods` orbits through the one found at `name` = start, followed toward `stop`.
 
     The first orbit is shot from `y0` or from the end of a transient (`transient` periods, the
@@ -144,7 +145,8 @@ def follow_branch(model: Model, name: str, start: float, stop: float, *, periods
     `attrs['stop_reason']`). Returns a Dataset along `point`: the parameter, `arclength`,
     `section_state` (the state at t = 0 mod N T), `ppv_*`/`rms_*` of each observable,
     `multiplier_abs`/`multiplier_angle` (sorted by modulus), `stable`, `bifurcation` (a label of `LABELS` or empty) and the corrector's
-    `iterations` and `residual`.
+    `iterations` and `residual`. `progress`: the orbits found and where the branch is, on stderr
+    (`jaxgear.progress`).
     """
     name = model.check_axis(name)
     start, stop = float(start), float(stop)
@@ -201,53 +203,56 @@ def follow_branch(model: Model, name: str, start: float, stop: float, *, periods
     arclength = [0.0]
     labels = [""]
     meas = [measures(points[0])]
-    reason = "reached the end of the range"
-    h = ds
-    while True:
-        if len(points) >= max_points:
-            reason = f"max_points = {max_points} reached"
-            break
-        base = points[-1]
-        new = correct(base, h)
-        if new is None:
-            h *= 0.5
-            if h < ds_min:
-                reason = (f"corrector failed below ds_min = {ds_min:g} at {name} = {base.lam:.6g}: the orbit is lost "
-                          "(chaos or a non-smooth Jacobian nearby)")
+    with Progress(f"branch of period-{periods} orbits along {name}", None, "orbits", enabled=progress) as bar:
+        reason = "reached the end of the range"
+        h = ds
+        while True:
+            if len(points) >= max_points:
+                reason = f"max_points = {max_points} reached"
                 break
-            continue
-        new_meas = measures(new)
-        if h > 4 * ds_min and (new.tangent @ base.tangent < 0.8 or _ppv_change(meas[-1], new_meas) > 0.25):
-            h *= 0.5  # the branch turns or its amplitude changes too fast for this step (or it jumped branches)
-            continue
-        found = _events(base, new, meas[-1][3], new_meas[3]) if locate else []
-        located = [_locate(correct, (base, meas[-1]), h, label, key, measures, (new, new_meas), locate_tol)
-                   + (label,) for label, key in found]
-        if any(e[0] is None for e in located):
-            h *= 0.5  # a test function jumps inside the step: the corrector changed branches, not a crossing
-            if h < ds_min:
-                reason = (f"corrector changed branches at every step down to ds_min = {ds_min:g} at {name} = "
-                          f"{base.lam:.6g}: the orbit is lost (a jump nearby)")
+            base = points[-1]
+            new = correct(base, h)
+            if new is None:
+                h *= 0.5
+                if h < ds_min:
+                    reason = (f"corrector failed below ds_min = {ds_min:g} at {name} = {base.lam:.6g}: the orbit is lost "
+                              "(chaos or a non-smooth Jacobian nearby)")
+                    break
+                continue
+            new_meas = measures(new)
+            if h > 4 * ds_min and (new.tangent @ base.tangent < 0.8 or _ppv_change(meas[-1], new_meas) > 0.25):
+                h *= 0.5  # the branch turns or its amplitude changes too fast for this step (or it jumped branches)
+                continue
+            found = _events(base, new, meas[-1][3], new_meas[3]) if locate else []
+            located = [_locate(correct, (base, meas[-1]), h, label, key, measures, (new, new_meas), locate_tol)
+                       + (label,) for label, key in found]
+            if any(e[0] is None for e in located):
+                h *= 0.5  # a test function jumps inside the step: the corrector changed branches, not a crossing
+                if h < ds_min:
+                    reason = (f"corrector changed branches at every step down to ds_min = {ds_min:g} at {name} = "
+                              f"{base.lam:.6g}: the orbit is lost (a jump nearby)")
+                    break
+                continue
+            if located:  # the nearest event first; the step from there on is taken anew
+                q, q_meas, hq, label = min(located, key=lambda e: e[2])
+                points.append(q)
+                meas.append(q_meas)
+                arclength.append(arclength[-1] + hq)
+                labels.append(label)
+            else:
+                points.append(new)
+                meas.append(new_meas)
+                arclength.append(arclength[-1] + h)
+                labels.append("")
+                h = min(ds_max, h * 1.5) if new.iterations <= 3 else (h * 0.5 if new.iterations >= 6 else h)
+            bar.advance(1, note=f"{name} = {points[-1].lam:.6g}" + (f", {labels[-1]}" if labels[-1] else ""))
+            last = points[-1].lam
+            if (last - stop) * sign > 0 or (last - start) * sign < -abs(stop - start) * 1e-9:
+                reason = (f"left the range [{min(start, stop):g}, {max(start, stop):g}] after {name} = "
+                          f"{points[-2].lam:.6g}")
+                for kept in (points, meas, arclength, labels):
+                    kept.pop()  # only orbits inside the range are kept
                 break
-            continue
-        if located:  # the nearest event first; the step from there on is taken anew
-            q, q_meas, hq, label = min(located, key=lambda e: e[2])
-            points.append(q)
-            meas.append(q_meas)
-            arclength.append(arclength[-1] + hq)
-            labels.append(label)
-        else:
-            points.append(new)
-            meas.append(new_meas)
-            arclength.append(arclength[-1] + h)
-            labels.append("")
-            h = min(ds_max, h * 1.5) if new.iterations <= 3 else (h * 0.5 if new.iterations >= 6 else h)
-        last = points[-1].lam
-        if (last - stop) * sign > 0 or (last - start) * sign < -abs(stop - start) * 1e-9:
-            reason = f"left the range [{min(start, stop):g}, {max(start, stop):g}] after {name} = {points[-2].lam:.6g}"
-            for kept in (points, meas, arclength, labels):
-                kept.pop()  # only orbits inside the range are kept
-            break
     return _dataset(model, name, periods, steps, points, meas, arclength, labels, reason, start, stop)
 
 

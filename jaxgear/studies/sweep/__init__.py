@@ -35,6 +35,7 @@ import numpy as np
 import xarray as xr
 
 from jaxgear.models import Model, as_model
+from jaxgear.progress import Progress
 from jaxgear.models.base import check_distinct
 from jaxgear.params import ParameterError, check_integer
 from jaxgear.placement.memory import check_fits, check_work
@@ -78,7 +79,7 @@ def bifurcation(model=None, *, gear: int | None = None, rpm=None, param: str | N
                 sweep: str = "independent", transient: int | None = None, periods: int | None = None,
                 steps: int | None = None, chunks: int | None = None, overlap: int = 8, members: int = 8,
                 seed: int = 0, batch_size: int = 128, attractor_tolerance: float = 0.1,
-                lyapunov: bool = False) -> xr.Dataset:
+                lyapunov: bool = False, progress: bool = False) -> xr.Dataset:
     """Bifurcation data of a model over its speed axis (`rpm`) and/or values of parameter `param`.
 
     `model` is a `Model`, parameters of a registered model, a model name or None (the twospeed
@@ -93,6 +94,9 @@ def bifurcation(model=None, *, gear: int | None = None, rpm=None, param: str | N
     each step, renormalised every period, the model's neutral directions projected out, its
     metric) over the record: `mle` (per unit of the model's time), `mle_per_period`, and
     `regime` becomes 'chaotic' where the model's threshold says so.
+
+    `progress`: show the points done, rate and ETA on stderr (`jaxgear.progress`; a live bar in
+    a terminal or notebook, else one line at the end). The numbers do not depend on it.
     """
     model = as_model(model, gear=gear)
     if sweep not in SWEEPS:
@@ -123,16 +127,21 @@ def bifurcation(model=None, *, gear: int | None = None, rpm=None, param: str | N
     check_work(work, f"a sweep of {n_dir * n_r * n_v * K} points", "fewer points, --steps, --transient-periods or --periods")
     traced = model.float64()
     started = time.perf_counter()
-    if sweep in ("independent", "ensemble"):
-        res = run_independent(traced, param, grid, n_record, samples_per_period, K, seed, batch_size, lyapunov)
-        if sweep == "independent":
-            res = {k: a[:, :, :, 0] for k, a in res.items()}
-        directions = None
-    else:
-        directions = ("forward", "backward") if sweep == "both" else (sweep,)
-        along_speed = n_r > 1 or n_v == 1
-        res = run_chains(traced, param, grid, n_record, samples_per_period, directions, along_speed, chunks, overlap,
-                         lyapunov)
+    label = f"{sweep} sweep" + (" with Lyapunov exponents" if lyapunov else "")
+    with Progress(label, n_dir * n_r * n_v * K, enabled=progress) as bar:
+        if sweep in ("independent", "ensemble"):
+            res = run_independent(traced, param, grid, n_record, samples_per_period, K, seed, batch_size, lyapunov,
+                                  bar.live)
+            if sweep == "independent":
+                res = {k: a[:, :, :, 0] for k, a in res.items()}
+            directions = None
+        else:
+            directions = ("forward", "backward") if sweep == "both" else (sweep,)
+            along_speed = n_r > 1 or n_v == 1
+            res = run_chains(traced, param, grid, n_record, samples_per_period, directions, along_speed, chunks,
+                             overlap, lyapunov, bar.live)
+        if not bar.live:  # the one line at the end counts them all
+            bar.advance(n_dir * n_r * n_v * K)
     elapsed = time.perf_counter() - started
     return sweep_dataset(model, grid, param, res, sweep, directions, n_record, elapsed, attractor_tolerance,
                          lyapunov)

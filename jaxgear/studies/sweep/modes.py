@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from jaxgear import integrate
+from jaxgear import integrate, progress as reporting
 from jaxgear.integrate.running import Moments
 from jaxgear.models import Model
 from jaxgear.placement import devices, layout
@@ -131,10 +131,16 @@ def _state_like(model: Model):
     return jnp.zeros(shape)
 
 
+def _report(live, count, out):
+    """With a live progress bar, tell it `count` more points are done once `out` is computed (nothing otherwise)."""
+    if live:
+        jax.debug.callback(reporting.tick, count, jnp.sum(out.period))
+
+
 @eqx.filter_jit
-def _independent(model, param, n_record, samples, lyapunov, parts):
-    """One device's share. parts: one (xs, steps, transient, keys) per batch width, xs leaves,
-    steps and transient (batches, B): lax.map over the batches. A batch of a model with a lane
+def _independent(model, param, n_record, samples, lyapunov, live, parts):
+    """One device's share. parts: one (xs, steps, transient, keys, points) per batch width, xs leaves,
+    steps and transient (batches, B), points (batches,) the real ones in each: lax.map over the batches. A batch of a model with a lane
     form runs in the lane engine (ragged: each member its own steps and transient; one point
     alone as L = 1, which is faster than its vector field); else vmapped, its members sharing
     their steps per period (the layout puts only equal counts together) and each taking its
@@ -143,28 +149,31 @@ def _independent(model, param, n_record, samples, lyapunov, parts):
     coefficients = lane_coefficients(model, param)
 
     def batch(item):
-        x, n, tr, key = item
+        x, n, tr, key, count = item
         width = jax.tree_util.tree_leaves(x)[0].shape[0]
         if coefficients is not None:
             keys = None if key is None else jax.vmap(jax.random.wrap_key_data)(key)
             y_zero = jnp.zeros((width,) + zero.shape)
             if width == 1:
                 n, tr = n[0], tr[0]  # scalar bounds: the plain loops, nothing held
-            return lane_points(model, param, n_record, samples, coefficients, x, y_zero, jnp.zeros(width),
-                               jnp.ones(width, bool), n, tr, keys, lyapunov)[0]
+            out = lane_points(model, param, n_record, samples, coefficients, x, y_zero, jnp.zeros(width),
+                              jnp.ones(width, bool), n, tr, keys, lyapunov)[0]
+        else:
+            def one(x1, tr1, k1):
+                k1 = None if k1 is None else jax.random.wrap_key_data(k1)
+                return point(model, param, n_record, samples, x1, zero, 0.0, True, n[0], tr1, k1, lyapunov)[0]
 
-        def one(x1, tr1, k1):
-            k1 = None if k1 is None else jax.random.wrap_key_data(k1)
-            return point(model, param, n_record, samples, x1, zero, 0.0, True, n[0], tr1, k1, lyapunov)[0]
-
-        return jax.vmap(one)(x, tr, key)
+            out = jax.vmap(one)(x, tr, key)
+        _report(live, count, out)
+        return out
 
     return tuple(jax.lax.map(batch, part) for part in parts)
 
 
 @eqx.filter_jit
-def _continuation(model, param, n_record, samples, lyapunov, xs, steps, transient):
-    """One device's chains of continuation: xs leaves (chains, L, lanes); steps, transient (chains, L).
+def _continuation(model, param, n_record, samples, lyapunov, live, xs, steps, transient, kept):
+    """One device's chains of continuation: xs leaves (chains, L, lanes); steps, transient (chains, L);
+    kept (chains, L) the points of each position that are the sweep's (for the progress bar).
 
     A chain is a lax.scan along the sweep axis, with the lanes of one position (the other axis:
     same speed, hence the same steps and transient) stepped together. In the lane engine the
@@ -176,35 +185,36 @@ def _continuation(model, param, n_record, samples, lyapunov, xs, steps, transien
     coefficients = lane_coefficients(model, param)
 
     def chain(item):
-        xc, nc, tc = item
+        xc, nc, tc, kc = item
         lanes = jax.tree_util.tree_leaves(xc)[0].shape[1]
 
         def step(carry, pos):
             y_prev, phase_prev, ok_prev, is_first = carry
-            x, n, tr = pos
+            x, n, tr, count = pos
             fresh = is_first | ~ok_prev
             if coefficients is not None:  # at every width: L = 1 too is faster than the point's field
                 out, y_end, phase_end, ok = lane_points(model, param, n_record, samples, coefficients, x, y_prev,
                                                         phase_prev, fresh, n, tr, lyapunov=lyapunov)
-                return (y_end, phase_end, ok, jnp.array(False)), out
+            else:
+                def one(x1, y1, ph1, fr1):
+                    return point(model, param, n_record, samples, x1, y1, ph1, fr1, n, tr, lyapunov=lyapunov)
 
-            def one(x1, y1, ph1, fr1):
-                return point(model, param, n_record, samples, x1, y1, ph1, fr1, n, tr, lyapunov=lyapunov)
-
-            out, y_end, phase_end, ok = jax.vmap(one)(x, y_prev, phase_prev, fresh)
+                out, y_end, phase_end, ok = jax.vmap(one)(x, y_prev, phase_prev, fresh)
+            _report(live, count, out)
             return (y_end, phase_end, ok, jnp.array(False)), out
 
         init = (jnp.zeros((lanes,) + zero.shape), jnp.zeros(lanes), jnp.ones(lanes, bool), jnp.array(True))
-        return jax.lax.scan(step, init, (xc, nc, tc))[1]
+        return jax.lax.scan(step, init, (xc, nc, tc, kc))[1]
 
     n_chains, length, lanes = jax.tree_util.tree_leaves(xs)[0].shape[:3]
+    counts = kept * lanes
     if coefficients is None or n_chains == 1 or n_chains * lanes < MERGED_CHAIN_LANES:
-        return jax.lax.map(chain, (xs, steps, transient))
+        return jax.lax.map(chain, (xs, steps, transient, counts))
     # the lane engine steps every chain of the device side by side, as lanes of one chain: each lane keeps
     # its own position's bounds (ragged), so a chain's numbers are those it has when it runs alone
     merge = lambda a: jnp.swapaxes(a, 0, 1).reshape((length, n_chains * lanes) + a.shape[3:])  # noqa: E731
     widen = lambda a: jnp.repeat(a.T, lanes, axis=1)  # noqa: E731  (chains, L) -> (L, chains * lanes)
-    merged = chain((jax.tree_util.tree_map(merge, xs), widen(steps), widen(transient)))
+    merged = chain((jax.tree_util.tree_map(merge, xs), widen(steps), widen(transient), jnp.sum(counts, axis=0)))
     split = lambda a: jnp.swapaxes(a.reshape((length, n_chains, lanes) + a.shape[2:]), 0, 1)  # noqa: E731
     return jax.tree_util.tree_map(split, merged)
 
@@ -216,8 +226,10 @@ def _as_dict(res: PointResult) -> dict[str, np.ndarray]:
     return out
 
 
-def run_independent(model: Model, param, grid: Grid, n_record, samples, K, seed, batch_size, lyapunov):
-    """Every point (x K members) from the initial state; arrays (1, n_values, n_speeds, K, ...)."""
+def run_independent(model: Model, param, grid: Grid, n_record, samples, K, seed, batch_size, lyapunov, live=False):
+    """Every point (x K members) from the initial state; arrays (1, n_values, n_speeds, K, ...).
+
+    `live`: report finished batches to the progress bar showing now (`jaxgear.progress.tick`)."""
     n_v, n_r = grid.shape
     iv, ir = np.meshgrid(np.arange(n_v), np.arange(n_r), indexing="ij")
     iv, ir = np.repeat(iv.ravel(), K), np.repeat(ir.ravel(), K)
@@ -234,8 +246,10 @@ def run_independent(model: Model, param, grid: Grid, n_record, samples, K, seed,
             point_id = jnp.asarray(b.filled.ravel())
             keys = jax.random.key_data(jax.vmap(lambda i: jax.random.fold_in(jax.random.key(seed), i))(point_id))
             keys = keys.reshape(b.filled.shape + keys.shape[1:])  # raw key data: a host value, the same on every process
-        parts.append((grid.leaves(iv[b.filled], ir[b.filled]), jnp.asarray(b.steps), jnp.asarray(b.transient), keys))
-    statics = (param, n_record, samples, lyapunov)
+        points = jnp.asarray((b.members >= 0).sum(axis=1))
+        parts.append((grid.leaves(iv[b.filled], ir[b.filled]), jnp.asarray(b.steps), jnp.asarray(b.transient), keys,
+                      points))
+    statics = (param, n_record, samples, lyapunov, bool(live))
     outs = devices.map_blocks(lambda m, ps: _independent(m, *statics, ps), model, tuple(parts), n_dev=n_dev)
     res = {}
     for b, out in zip(plans, outs):
@@ -249,8 +263,10 @@ def run_independent(model: Model, param, grid: Grid, n_record, samples, K, seed,
 
 
 def run_chains(model: Model, param, grid: Grid, n_record, samples, directions, along_speed, chunks, overlap,
-               lyapunov):
-    """Continuation along the sweep axis in each direction; arrays (directions, n_values, n_speeds, ...)."""
+               lyapunov, live=False):
+    """Continuation along the sweep axis in each direction; arrays (directions, n_values, n_speeds, ...).
+
+    `live`: report each finished position to the progress bar showing now (`jaxgear.progress.tick`)."""
     n_v, n_r = grid.shape
     n_axis, n_lanes = (n_r, n_v) if along_speed else (n_v, n_r)
     chunks = int(max(1, min(chunks or 1, n_axis)))
@@ -287,9 +303,10 @@ def run_chains(model: Model, param, grid: Grid, n_record, samples, directions, a
     steps = grid.steps[iv, ir].max(axis=-1)
     transient = grid.transient_continued[iv, ir].max(axis=-1)
     transient[:, 0] = grid.transient_fresh[iv[:, 0], ir[:, 0]].max(axis=-1)
-    statics = (param, n_record, samples, lyapunov)
+    statics = (param, n_record, samples, lyapunov, bool(live))
     out = _as_dict(devices.map_blocks(lambda m, u: _continuation(m, *statics, *u), model,
-                                      (xs, jnp.asarray(steps), jnp.asarray(transient)), n_dev=n_dev))
+                                      (xs, jnp.asarray(steps), jnp.asarray(transient), jnp.asarray(keep, dtype=jnp.int32)),
+                                      n_dev=n_dev))
     res = {}
     sel = np.nonzero(keep)
     d_idx = np.asarray(dirs)[sel[0]]
