@@ -1,23 +1,32 @@
-"""Long independent sweeps in chunks: progress, a verified store of finished chunks, resumption after a kill.
+"""Long independent sweeps in chunks: a zarr store written region by region, verified, resumable after a kill.
 
 A map of (parameter values x speeds) is cut into chunks of whole rows of the parameter axis
-(or of speeds when there is no parameter). Each chunk is one call of the sweep engine and, once
-finished, one netCDF file in the store `<out>.parts/`, written atomically (`files.write_atomic`),
-then recorded in the store's manifest with the chunk's axis values and the SHA-256 of its file
-(the manifest is rewritten atomically too). `resume` verifies every chunk the manifest lists
-(the file is there, its checksum matches, it opens, its coordinates are the chunk's values) and
-recomputes the ones that fail, saying why; a store made with other settings, or whose manifest
-is not one, is refused. A lock (`<out>.parts.lock`) keeps two runs out of one store. At the end
-the chunks are concatenated into `out`, which is read back and checked (its axis holds every
-value, in order) before the store is removed. Killing the process at any moment loses at most
-the chunk in flight, and because a chunk is the same computation whether run before or after an
-interruption, the resumed result equals the uninterrupted one exactly.
+(or of speeds when there is no parameter). Each chunk is one call of the sweep engine. The
+store `<out>.zarr` is a zarr (format 2) group laid out as the whole map: every variable along
+the chunked axis has zarr chunks of exactly one map chunk, so a map chunk is written as one
+region (`xarray.Dataset.to_zarr(region=...)`) into files of its own, and the store is readable
+with `xarray.open_zarr` at any time. The store's own metadata (its group attributes, key
+`jaxgear_store`) hold the run's settings and, per finished chunk, the SHA-256 of its region
+as read back after writing, its axis values being part of what is hashed; zarr writes each
+metadata and chunk file atomically (a temporary file, then rename), and the record of a chunk
+is written only after its region, so a kill at any moment leaves at most the chunk in flight
+unrecorded.
+
+`resume` verifies every recorded chunk (its region reads, its axis values are the chunk's,
+its checksum matches) and recomputes the ones that fail, saying why; a store made with other
+settings, or by another version of jaxgear, or that is not a jaxgear store, is refused in one
+line and left as it is. A lock (`<out>.zarr.lock`) keeps two runs out of one store. At the end
+the store is read whole, written to `out` (netCDF-4), read back and checked (its axis holds
+every value, in order) before the store is removed. Because a chunk is the same computation
+whether run before or after an interruption, the resumed result equals the uninterrupted one
+bit for bit.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 import sys
 from pathlib import Path
@@ -26,163 +35,277 @@ from typing import Callable
 import numpy as np
 import xarray as xr
 
-from jaxgear.io.files import lock, write_atomic
+from jaxgear.io.files import lock
 from jaxgear.io.netcdf import read_netcdf, write_netcdf
-from jaxgear.io.progress import Progress
 from jaxgear.params import ParameterError
 from jaxgear.placement import devices
+from jaxgear.progress import Progress
 
-__all__ = ["run_chunked", "MANIFEST_FORMAT"]
+__all__ = ["run_chunked", "store_path", "in_progress", "STORE_FORMAT"]
 
-MANIFEST_FORMAT = 2
+STORE_FORMAT = 3  # 3: a zarr store; 2 was a folder of netCDF parts with a JSON manifest (`<out>.parts`)
+RECORD = "jaxgear_store"  # the group attribute holding the run's settings and the finished chunks
+TEXT_WIDTH = 64  # characters kept of a text variable (regime names, status): a longer one is refused, never cut
+_ZARR = dict(zarr_format=2, consolidated=False)
+
+_open_stores: set[Path] = set()
+
+
+def store_path(out: Path) -> Path:
+    """The store of the map written to `out`."""
+    out = Path(out)
+    return out.with_name(out.name + ".zarr")
+
+
+def in_progress() -> list[Path]:
+    """The stores this process is filling now (for the note printed on Ctrl-C)."""
+    return sorted(_open_stores)
 
 
 def _digest(settings: dict) -> str:
     return hashlib.sha256(json.dumps(settings, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def _file_digest(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def _part(store: Path, n: int) -> Path:
-    return store / f"part_{n:05d}.nc"
-
-
 def run_chunked(run: Callable[[np.ndarray], xr.Dataset], axis: str, values: np.ndarray, points_per_unit: int,
                 chunk: int, out: Path, settings: dict, *, resume: bool = False,
-                progress: Callable[[str], None] | None = None) -> xr.Dataset:
+                notes: Callable[[str], None] | None = None, progress: bool = False) -> xr.Dataset:
     """Run `run(values[i:j])` chunk by chunk along dimension `axis`, storing each; return the merged Dataset.
 
-    `points_per_unit` is the number of points one value of the axis stands for (for the rate and ETA).
+    `points_per_unit` is the number of points one value of the axis stands for (for the rate and
+    ETA of the progress bar, `progress`); `notes` receives what is said about the store (a chunk
+    found damaged), stderr by default.
     """
     if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
         raise ParameterError(f"--chunk {chunk} is not allowed: must be >= 1 values of the chunked axis")
     out = Path(out)
-    store = out.with_name(out.name + ".parts")
+    store = store_path(out)
     values = np.asarray(values)
     starts = list(range(0, len(values), chunk))
     pieces = [values[i:i + chunk] for i in starts]
     key = _digest(dict(settings, axis=axis, values=values.tolist(), chunk=chunk))
     leader = devices.is_leader()
-    say = (progress or (lambda text: print(text, file=sys.stderr, flush=True))) if leader else (lambda text: None)
+    say = (notes or (lambda text: print(text, file=sys.stderr, flush=True))) if leader else (lambda text: None)
     with lock([store] if leader else []):
-        refused, kept, manifest = None, [False] * len(starts), None
+        refused, kept, record = None, [False] * len(starts), None
         if leader:  # process 0 owns the store; in a distributed run the others learn what to run from it
             try:
-                manifest = _open_store(store, key, settings, resume)
-                kept = _verified(store, manifest, axis, pieces, say)
+                _refuse_old_store(out, resume)
+                record = _open_store(store, key, resume)
+                if record is not None:
+                    kept = _verified(store, record, axis, pieces, say)
             except ParameterError as e:
                 refused = e
         plan = devices.agree(np.array([refused is not None] + kept))
         if plan[0]:
             raise refused or ParameterError(f"process 0 refused the run of {out} (its error says why)")
         todo = [n for n in range(len(starts)) if not plan[1 + n]]
-        bar = Progress(total=len(values) * points_per_unit, say=say, label=out.name)
-        bar.skip(sum(len(pieces[n]) for n in range(len(starts)) if plan[1 + n]) * points_per_unit)
-        for n in todo:
-            ds = run(pieces[n])
-            write_netcdf(ds, _part(store, n))
-            if leader:
-                manifest["chunks"][f"{n:05d}"] = dict(file=_part(store, n).name, values=pieces[n].tolist(),
-                                                      sha256=_file_digest(_part(store, n)))
-                _write_manifest(store, manifest)
-            bar.advance(len(pieces[n]) * points_per_unit, f"chunk {n + 1}/{len(starts)}")
-        bar.finish()
+        _open_stores.add(store)
+        try:
+            with Progress(out.name, len(values) * points_per_unit, enabled=progress and leader) as bar:
+                bar.skip(sum(len(pieces[n]) for n in range(len(starts)) if plan[1 + n]) * points_per_unit)
+                for n in todo:
+                    ds = run(pieces[n])
+                    if leader:
+                        if record is None:
+                            record = _create(store, ds, axis, values, chunk, key, settings)
+                        _write_chunk(store, record, ds, axis, n, starts[n], pieces[n])
+                    bar.advance(len(pieces[n]) * points_per_unit, f"chunk {n + 1}/{len(starts)}")
+        finally:
+            _open_stores.discard(store)
         if not leader:
             return None
-        merged = _merge(store, axis, len(starts))
+        merged = _merge(store, record, axis)
         write_netcdf(merged, out)
-        _check_merged(out, axis, values, merged)
+        _check_merged(out, axis, values, merged, store)
         shutil.rmtree(store)
     return merged
 
 
-def _write_manifest(store: Path, manifest: dict) -> None:
-    text = json.dumps(manifest, default=str)
-    write_atomic(store / "manifest.json", lambda tmp: tmp.write_text(text))
+def _refuse_old_store(out: Path, resume: bool) -> None:
+    old = out.with_name(out.name + ".parts")
+    if resume and old.exists() and not store_path(out).exists():
+        raise ParameterError(f"{old} was written by another version of jaxgear (a folder of netCDF parts): finish it "
+                             "with that version, or delete it to start again")
 
 
-def _open_store(store: Path, key: str, settings: dict, resume: bool) -> dict:
-    """Create the store, or check that the one there belongs to this run (refusing otherwise); its manifest."""
-    path = store / "manifest.json"
-    if store.exists() or store.is_symlink():
-        if not store.is_dir():
-            raise ParameterError(f"{store} is in the way of the map's store: it is not a folder")
-        if not resume:
-            raise ParameterError(f"{store} holds an interrupted run: add --resume to continue it, or delete it")
-        try:
-            manifest = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError, ValueError):
-            raise ParameterError(f"{store} has no readable manifest: delete it to start again") from None
-        if not isinstance(manifest, dict) or "key" not in manifest:
-            raise ParameterError(f"{store}/manifest.json is not a jaxgear store's manifest: delete the store to "
-                                 "start again")
-        if manifest["key"] != key:
-            raise ParameterError(f"{store} was made with other settings: delete it or choose another --out")
-        if manifest.get("format") != MANIFEST_FORMAT or not isinstance(manifest.get("chunks"), dict):
-            raise ParameterError(f"{store} was written by another version of jaxgear (no chunk checksums): delete "
-                                 "it to start again")
-        return manifest
-    store.mkdir(parents=True)
-    manifest = dict(format=MANIFEST_FORMAT, key=key, settings=settings, chunks={})
-    _write_manifest(store, manifest)
-    return manifest
+def _read_record(store: Path) -> dict:
+    """The store's record (its group attribute), or a one-line refusal saying what is wrong with it."""
+    import zarr
+
+    try:
+        attrs = dict(zarr.open_group(str(store), mode="r", zarr_format=2).attrs)
+    except Exception:  # not a zarr group, unreadable metadata: zarr raises many kinds
+        raise ParameterError(f"{store} has no readable zarr metadata: delete it to start again") from None
+    record = attrs.get(RECORD)
+    if not isinstance(record, dict) or "key" not in record:
+        raise ParameterError(f"{store} is not a jaxgear map store: delete it (or choose another --out) to start again")
+    return record
 
 
-def _verified(store: Path, manifest: dict, axis: str, pieces: list, say) -> list[bool]:
-    """Which chunks the store holds intact (file, checksum, readable, the right axis values); why not, said."""
+def _open_store(store: Path, key: str, resume: bool) -> dict | None:
+    """The record of the store there, checked to belong to this run (refused otherwise); None when there is none."""
+    if not (store.exists() or store.is_symlink()):
+        return None
+    if not store.is_dir():
+        raise ParameterError(f"{store} is in the way of the map's store: it is not a folder")
+    if not resume:
+        raise ParameterError(f"{store} holds an interrupted run: add --resume to continue it, or delete it")
+    record = _read_record(store)
+    if record["key"] != key:
+        raise ParameterError(f"{store} was made with other settings: delete it or choose another --out")
+    if record.get("format") != STORE_FORMAT or not isinstance(record.get("chunks"), dict):
+        raise ParameterError(f"{store} was written by another version of jaxgear: delete it to start again")
+    return record
+
+
+def _text(var: xr.DataArray) -> bool:
+    return var.dtype.kind in "UO"
+
+
+def _create(store: Path, ds: xr.Dataset, axis: str, values: np.ndarray, chunk: int, key: str, settings: dict) -> dict:
+    """Lay out the whole map's store from its first computed chunk (metadata only: no chunk is written), atomically.
+
+    Every variable along `axis` gets the map's full length and zarr chunks of one map chunk
+    along it (whole along its other dimensions); the others are written as they are.
+    """
+    import dask.array as da
+
+    template = xr.Dataset(attrs=dict(ds.attrs))
+    encoding = {}
+    for name, var in ds.variables.items():
+        if axis not in var.dims:
+            template[name] = var.copy()
+            continue
+        shape = tuple(len(values) if d == axis else var.sizes[d] for d in var.dims)
+        chunks = tuple(chunk if d == axis else var.sizes[d] for d in var.dims)
+        dtype = np.dtype(f"<U{TEXT_WIDTH}") if _text(var) else var.dtype
+        if name == axis:
+            template = template.assign_coords({axis: (axis, values.astype(var.dtype), dict(var.attrs))})
+        else:
+            template[name] = (var.dims, da.zeros(shape, dtype=dtype, chunks=chunks), dict(var.attrs))
+        encoding[name] = {"chunks": chunks}
+    record = dict(format=STORE_FORMAT, key=key, settings=settings, axis=axis, chunk=chunk, chunks={})
+    template.attrs[RECORD] = record
+    for var in template.variables.values():
+        var.encoding = {}
+    # laid out beside, then renamed into place: a kill here leaves no half-made store
+    tmp = store.with_name(f".{store.name}.{os.getpid()}.part")
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        template.to_zarr(str(tmp), mode="w", compute=False, encoding=encoding, **_ZARR)
+        # the axis values are written now, whole (not a region at a time): a region is later checked against them
+        os.replace(tmp, store)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return record
+
+
+def _region_digest(region: xr.Dataset, axis: str, n: int) -> str:
+    """SHA-256 of a chunk's region: the chunk's index and every variable along `axis`, names sorted."""
+    h = hashlib.sha256(f"chunk {n}".encode())
+    for name in sorted(str(k) for k in region.variables):
+        var = region[name]
+        if axis not in var.dims:
+            continue
+        h.update(name.encode())
+        data = np.asarray(var.values)
+        h.update(str(data.shape).encode())
+        h.update(np.ascontiguousarray(data.astype(f"<U{TEXT_WIDTH}") if _text(var) else data).tobytes())
+    return h.hexdigest()
+
+
+def _open(store: Path) -> xr.Dataset:
+    return xr.open_zarr(str(store), chunks=None, decode_cf=True, mask_and_scale=True, **_ZARR)
+
+
+def _write_chunk(store: Path, record: dict, ds: xr.Dataset, axis: str, n: int, start: int, piece: np.ndarray) -> None:
+    """Write chunk n into its region, read it back, then record its checksum and counts (the record last)."""
+    import zarr
+
+    region = ds.drop_vars([name for name, var in ds.variables.items() if axis not in var.dims])
+    for name, var in region.data_vars.items():
+        if _text(var):
+            longest = max((len(str(s)) for s in np.asarray(var.values).ravel()), default=0)
+            if longest > TEXT_WIDTH:
+                raise ParameterError(f"{name} holds a text of {longest} characters: the map store keeps at most "
+                                     f"{TEXT_WIDTH}")
+            region[name] = var.astype(f"<U{TEXT_WIDTH}")
+    for var in region.variables.values():
+        var.encoding = {}
+    window = slice(start, start + len(piece))
+    region.to_zarr(str(store), region={axis: window}, mode="r+", **_ZARR)
+    # xarray leaves an index coordinate's region as it is: write the chunk's axis values themselves, so a damaged
+    # or misplaced region is repaired by recomputing it (and then checked below)
+    zarr.open_array(str(store / axis), mode="r+", zarr_format=2)[window] = np.asarray(ds[axis].values)
+    with _open(store) as back:
+        written = back.isel({axis: window}).load()
+    if not np.array_equal(np.asarray(written[axis].values), np.asarray(piece)):
+        raise ParameterError(f"{store}: chunk {n + 1} did not read back at its place; the store is kept as it is")
+    record["chunks"][f"{n:05d}"] = dict(sha256=_region_digest(written, axis, n),
+                                        elapsed_s=float(ds.attrs.get("elapsed_s", 0.0)),
+                                        n_points=int(ds.attrs.get("n_points", 0)),
+                                        n_failed=int(ds.attrs.get("n_failed", 0)))
+    group = zarr.open_group(str(store), mode="r+", zarr_format=2)
+    group.attrs[RECORD] = record
+
+
+def _verified(store: Path, record: dict, axis: str, pieces: list, say) -> list[bool]:
+    """Which chunks the store holds intact (readable, at their place, matching their checksum); why not, said."""
+    starts = np.cumsum([0] + [len(p) for p in pieces])
+    try:
+        whole = _open(store)
+    except Exception:
+        whole = None
     kept = []
     for n, piece in enumerate(pieces):
-        entry = manifest["chunks"].get(f"{n:05d}")
-        reason = None
+        entry = record["chunks"].get(f"{n:05d}")
         if entry is None:
             kept.append(False)
             continue
-        path = _part(store, n)
-        if not isinstance(entry, dict) or entry.get("file") != path.name:
-            reason = "its manifest entry is damaged"
-        elif not path.is_file():
-            reason = "its file is missing"
-        elif _file_digest(path) != entry.get("sha256"):
-            reason = "its file does not match its checksum"
+        reason = None
+        if not isinstance(entry, dict) or not isinstance(entry.get("sha256"), str):
+            reason = "its record is damaged"
+        elif whole is None:
+            reason = "the store's variables cannot be opened"
         else:
             try:
-                ds = read_netcdf(path)
-                if axis not in ds.coords or not np.array_equal(np.asarray(ds[axis].values), np.asarray(piece)):
+                region = whole.isel({axis: slice(starts[n], starts[n + 1])}).load()
+                if axis not in region.coords or not np.array_equal(np.asarray(region[axis].values), np.asarray(piece)):
                     reason = f"its {axis} values are not the chunk's"
-            except Exception as err:  # a damaged netCDF can fail in many ways
+                elif _region_digest(region, axis, n) != entry["sha256"]:
+                    reason = "its data do not match its checksum"
+            except Exception as err:  # a damaged zarr chunk can fail in many ways
                 reason = f"it cannot be read ({type(err).__name__})"
         if reason is not None:
             say(f"{store.name}: chunk {n + 1}: {reason}: computing it again")
-            manifest["chunks"].pop(f"{n:05d}", None)
+            record["chunks"].pop(f"{n:05d}", None)
         kept.append(reason is None)
+    if whole is not None:
+        whole.close()
     return kept
 
 
-def _merge(store: Path, axis: str, n_chunks: int) -> xr.Dataset:
-    parts = []
-    for n in range(n_chunks):
-        ds = read_netcdf(_part(store, n))
-        for var in ds.variables.values():
-            var.encoding.clear()  # written afresh below; the parts' string encodings do not carry over
-        parts.append(ds)
-    merged = xr.concat(parts, dim=axis, data_vars="minimal", coords="minimal", compat="override",
-                       combine_attrs="override")
-    merged.attrs["elapsed_s"] = float(sum(p.attrs.get("elapsed_s", 0.0) for p in parts))
-    merged.attrs["n_points"] = int(sum(int(p.attrs.get("n_points", 0)) for p in parts))
-    merged.attrs["n_failed"] = int(sum(int(p.attrs.get("n_failed", 0)) for p in parts))
-    merged.attrs["chunks"] = n_chunks
+def _merge(store: Path, record: dict, axis: str) -> xr.Dataset:
+    """The whole map from the store, in memory, with the per-chunk counts summed."""
+    with _open(store) as ds:
+        merged = ds.load()
+    merged.attrs.pop(RECORD, None)
+    for name, var in merged.variables.items():
+        var.encoding = {}
+        if _text(var):  # back to the narrowest width that holds the texts (the store's is fixed)
+            merged[name] = var.copy(data=np.array(np.asarray(var.values).tolist(), dtype=str))
+    entries = [record["chunks"][k] for k in sorted(record["chunks"])]
+    merged.attrs["elapsed_s"] = float(sum(e["elapsed_s"] for e in entries))
+    merged.attrs["n_points"] = int(sum(e["n_points"] for e in entries))
+    merged.attrs["n_failed"] = int(sum(e["n_failed"] for e in entries))
+    merged.attrs["chunks"] = len(entries)
     return merged
 
 
-def _check_merged(out: Path, axis: str, values: np.ndarray, merged: xr.Dataset) -> None:
+def _check_merged(out: Path, axis: str, values: np.ndarray, merged: xr.Dataset, store: Path) -> None:
     """Read the merged result back: every value of the axis, in order, and every point (else keep the store)."""
     back = read_netcdf(out)
     if not np.array_equal(np.asarray(back[axis].values), values) or back.attrs.get("n_points") != \
             merged.attrs["n_points"]:
-        raise ParameterError(f"{out} did not read back as written; the store {out.name}.parts is kept")
+        raise ParameterError(f"{out} did not read back as written; the store {store.name} is kept")

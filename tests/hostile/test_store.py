@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from jaxgear.io.store import run_chunked
+from jaxgear.io.store import RECORD, run_chunked
 from jaxgear.params import ParameterError
 
 AXIS = "stiffness"
@@ -41,14 +41,22 @@ def interrupted(tmp_path, n=3):
     """A store holding n finished chunks of one value each, as a killed run leaves it."""
     out = tmp_path / "map.nc"
     with pytest.raises(Stop):
-        run_chunked(fake_run(stop_after=n), AXIS, VALUES, 3, 1, out, SETTINGS, progress=lambda s: None)
-    return out, tmp_path / "map.nc.parts"
+        run_chunked(fake_run(stop_after=n), AXIS, VALUES, 3, 1, out, SETTINGS, notes=lambda s: None)
+    return out, tmp_path / "map.nc.zarr"
+
+
+def attrs_of(store):
+    return json.loads((store / ".zattrs").read_text())
+
+
+def set_attrs(store, attrs):
+    (store / ".zattrs").write_text(json.dumps(attrs))
 
 
 def resume(out, said=None):
     run = fake_run()
     say = said.append if said is not None else (lambda text: None)
-    ds = run_chunked(run, AXIS, VALUES, 3, 1, out, SETTINGS, resume=True, progress=say)
+    ds = run_chunked(run, AXIS, VALUES, 3, 1, out, SETTINGS, resume=True, notes=say)
     return ds, run.calls
 
 
@@ -65,31 +73,33 @@ def test_an_intact_store_resumes_with_only_the_missing_chunks(tmp_path):
 
 
 @pytest.mark.parametrize("damage, reason", [
-    ("garbage", "does not match its checksum"),
-    ("truncated", "does not match its checksum"),
-    ("missing", "its file is missing"),
-    ("copied", "does not match its checksum"),
+    ("garbage", "cannot be read"),
+    ("truncated", "cannot be read"),
+    ("missing", "do not match its checksum"),
+    ("copied", "do not match its checksum"),
     ("copied_with_entry", "values are not the chunk's"),
-    ("entry", "its manifest entry is damaged"),
+    ("entry", "its record is damaged"),
 ])
 def test_a_damaged_chunk_is_computed_again_never_merged(tmp_path, damage, reason):
     out, store = interrupted(tmp_path)
-    part = store / "part_00001.nc"
-    manifest = json.loads((store / "manifest.json").read_text())
+    part = store / "mle" / "1.0"  # chunk 2's region of the exponent (zarr chunk files are named by chunk index)
+    attrs = attrs_of(store)
+    chunks = attrs[RECORD]["chunks"]
     if damage == "garbage":
         part.write_bytes(os.urandom(2000))
     elif damage == "truncated":
-        part.write_bytes(part.read_bytes()[:100])
+        part.write_bytes(part.read_bytes()[:10])
     elif damage == "missing":
         part.unlink()
     elif damage == "copied":
-        shutil.copy(store / "part_00000.nc", part)
-    elif damage == "copied_with_entry":  # the file and its manifest entry both from slot 0: a chunk in the wrong place
-        shutil.copy(store / "part_00000.nc", part)
-        manifest["chunks"]["00001"] = dict(manifest["chunks"]["00000"], file="part_00001.nc")
+        shutil.copy(store / "mle" / "0.0", part)
+    elif damage == "copied_with_entry":  # the region's files and its record all from slot 0: a chunk in the wrong place
+        shutil.copy(store / "mle" / "0.0", part)
+        shutil.copy(store / AXIS / "0", store / AXIS / "1")
+        chunks["00001"] = dict(chunks["00000"])
     elif damage == "entry":
-        manifest["chunks"]["00001"] = "nonsense"
-    (store / "manifest.json").write_text(json.dumps(manifest))
+        chunks["00001"] = "nonsense"
+    set_attrs(store, attrs)
     said = []
     ds, calls = resume(out, said)
     assert [2.0] in calls and any(reason in line and "chunk 2" in line for line in said), said
@@ -97,29 +107,38 @@ def test_a_damaged_chunk_is_computed_again_never_merged(tmp_path, damage, reason
     np.testing.assert_array_equal(ds["mle"].values, expected())
 
 
-@pytest.mark.parametrize("manifest, message", [
-    ("[1, 2, 3]", "is not a jaxgear store's manifest"),
-    ("not json at all", "has no readable manifest"),
-    ('{"key": "something else", "format": 2, "chunks": {}}', "was made with other settings"),
-    (None, "has no readable manifest"),
+@pytest.mark.parametrize("attrs, message", [
+    ("[1, 2, 3]", "has no readable zarr metadata"),
+    ("not json at all", "has no readable zarr metadata"),
+    ('{"other": 1}', "is not a jaxgear map store"),
+    ('{"jaxgear_store": {"key": "something else", "format": 3, "chunks": {}}}', "was made with other settings"),
+    (None, "has no readable zarr metadata"),
 ])
-def test_a_store_that_is_not_this_runs_is_refused_in_one_line(tmp_path, manifest, message):
+def test_a_store_that_is_not_this_runs_is_refused_in_one_line(tmp_path, attrs, message):
     out, store = interrupted(tmp_path)
-    if manifest is None:
-        (store / "manifest.json").unlink()
+    if attrs is None:
+        (store / ".zgroup").unlink()
     else:
-        (store / "manifest.json").write_text(manifest)
-    before = sorted(p.name for p in store.iterdir())
+        (store / ".zattrs").write_text(attrs)
+    before = sorted(str(p.relative_to(store)) for p in store.rglob("*"))
     with pytest.raises(ParameterError, match=message):
         resume(out)
-    assert sorted(p.name for p in store.iterdir()) == before and not out.exists()  # the evidence is kept
+    assert sorted(str(p.relative_to(store)) for p in store.rglob("*")) == before and not out.exists()  # evidence kept
 
 
 def test_a_store_of_an_older_version_is_refused(tmp_path):
     out, store = interrupted(tmp_path)
-    manifest = json.loads((store / "manifest.json").read_text())
-    del manifest["format"]
-    (store / "manifest.json").write_text(json.dumps(manifest))
+    attrs = attrs_of(store)
+    del attrs[RECORD]["format"]
+    set_attrs(store, attrs)
+    with pytest.raises(ParameterError, match="another version of jaxgear"):
+        resume(out)
+
+
+def test_a_store_of_the_netcdf_parts_layout_is_refused(tmp_path):
+    out = tmp_path / "map.nc"
+    (tmp_path / "map.nc.parts").mkdir()
+    (tmp_path / "map.nc.parts" / "manifest.json").write_text('{"key": "k", "format": 2, "chunks": {}}')
     with pytest.raises(ParameterError, match="another version of jaxgear"):
         resume(out)
 
@@ -127,24 +146,24 @@ def test_a_store_of_an_older_version_is_refused(tmp_path):
 def test_without_resume_an_interrupted_store_is_not_touched(tmp_path):
     out, store = interrupted(tmp_path)
     with pytest.raises(ParameterError, match="add --resume"):
-        run_chunked(fake_run(), AXIS, VALUES, 3, 1, out, SETTINGS, progress=lambda s: None)
+        run_chunked(fake_run(), AXIS, VALUES, 3, 1, out, SETTINGS, notes=lambda s: None)
 
 
 def test_two_runs_are_kept_out_of_one_store(tmp_path):
     out, store = interrupted(tmp_path)
-    (tmp_path / "map.nc.parts.lock").write_text(str(os.getpid()))
+    (tmp_path / "map.nc.zarr.lock").write_text(str(os.getpid()))
     with pytest.raises(ParameterError, match="is being written by another run"):
         resume(out)
-    (tmp_path / "map.nc.parts.lock").unlink()
+    (tmp_path / "map.nc.zarr.lock").unlink()
     ds, _ = resume(out)
     np.testing.assert_array_equal(ds["mle"].values, expected())
 
 
 def test_a_file_in_the_way_of_the_store_is_refused(tmp_path):
     out = tmp_path / "map.nc"
-    (tmp_path / "map.nc.parts").write_text("a file")
+    (tmp_path / "map.nc.zarr").write_text("a file")
     with pytest.raises(ParameterError, match="it is not a folder"):
-        run_chunked(fake_run(), AXIS, VALUES, 3, 1, out, SETTINGS, resume=True, progress=lambda s: None)
+        run_chunked(fake_run(), AXIS, VALUES, 3, 1, out, SETTINGS, resume=True, notes=lambda s: None)
 
 
 def test_the_store_is_removed_only_after_the_merged_result_reads_back(tmp_path, monkeypatch):
@@ -152,7 +171,7 @@ def test_the_store_is_removed_only_after_the_merged_result_reads_back(tmp_path, 
     import jaxgear.io.store as store_module
 
     def bad_read(path):
-        ds = xr.open_dataset(path, engine="scipy").load()
+        ds = xr.open_dataset(path).load()
         return ds.isel({AXIS: slice(0, 2)}) if str(path) == str(out) else ds
 
     monkeypatch.setattr(store_module, "read_netcdf", bad_read)
