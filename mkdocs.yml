@@ -74,9 +74,7 @@ plugins:
       default_handler: python
       handlers:
         python:
-          # jaxgear/studies has no __init__.py (a namespace package inside a regular one), which griffe
-          # does not load as jaxgear.studies: the second path loads it as the top-level `studies`.
-          paths: [., jaxgear]
+          paths: [.]
           options:
             # The docstrings are markdown prose with `backticks`; some have a Google-style
             # "Arguments:" section whose entries group names ("gear, rpm: ...") and carry no types

@@ -69,10 +69,9 @@ def _declared_unit(name: str, model: str | None = None) -> str | None:
     classes = []
     if model and ":" not in model:  # a model of the registry (a `file.py:Class` is not imported again here)
         try:
-            from jaxgear.models import get_model
-            from jaxgear.models import _params_class  # the class a model's `params` field takes
+            from jaxgear.models import get_model, params_class
 
-            cls = _params_class(get_model(model))
+            cls = params_class(get_model(model))
             if cls is not None:
                 classes.append(cls)
         except Exception:  # a model that cannot be loaded here (a file gone): fall back to the others

@@ -32,7 +32,7 @@ def test_docs_build_strict(tmp_path):
     studies = (site / "api" / "studies" / "index.html").read_text()
     for name in ("sweep.bifurcation", "exponents.lyapunov", "sensitivity.sensitivity", "optimise.optimise",
                  "simulation.simulate"):
-        assert f'id="studies.{name}"' in studies, name  # jaxgear.studies.*, loaded as `studies` (mkdocs.yml)
+        assert f'id="jaxgear.studies.{name}"' in studies, name
     models = (site / "api" / "models" / "index.html").read_text()
     assert "TwoSpeed" in models and "GearPair" in models
 

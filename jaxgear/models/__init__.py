@@ -21,7 +21,7 @@ from jaxgear.models.gear_pair import GearPair
 from jaxgear.models.twospeed import TwoSpeed
 from jaxgear.params import ParameterError, ParameterSet
 
-__all__ = ["Model", "TwoSpeed", "GearPair", "MODELS", "get_model", "as_model"]
+__all__ = ["Model", "TwoSpeed", "GearPair", "MODELS", "get_model", "as_model", "params_class"]
 
 MODELS: dict[str, type[Model]] = {cls.name: cls for cls in (TwoSpeed, GearPair)}
 
@@ -63,14 +63,15 @@ def get_model(name: str | type[Model]) -> type[Model]:
     return MODELS[name]
 
 
-def _params_class(cls: type[Model]) -> type | None:
+def params_class(cls: type[Model]) -> type | None:
+    """The `ParameterSet` class a model class's `params` field defaults to (None without a default)."""
     factory = cls.__dataclass_fields__["params"].default_factory
     return None if factory is None else type(factory())
 
 
 def _class_of_params(params: ParameterSet) -> type[Model]:
     for cls in MODELS.values():
-        if type(params) is _params_class(cls):
+        if type(params) is params_class(cls):
             return cls
     raise ParameterError(f"no registered model takes {type(params).__name__}: pass a Model instance instead")
 
@@ -96,7 +97,7 @@ def as_model(obj=None, *, model: str | type[Model] | None = None, gear: int | No
         if obj is not None and not isinstance(obj, ParameterSet):
             raise ParameterError(f"expected a jaxgear Model or parameters, got {type(obj).__name__}")
         cls = get_model(model) if model is not None else (_class_of_params(obj) if obj is not None else TwoSpeed)
-        expected = _params_class(cls)
+        expected = params_class(cls)
         if obj is not None and expected is not None and not isinstance(obj, expected):
             raise ParameterError(f"model {cls.name!r} takes {expected.__name__}, got {type(obj).__name__}")
         m = cls.create(obj)
