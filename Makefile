@@ -81,7 +81,7 @@ test: venv
 
 # the documentation site (mkdocs.yml) with the tutorial notebook executed -> site/
 docs: venv
-	JAXGEAR_DOCS_EXECUTE=1 $(BIN)/mkdocs build --strict --site-dir site
+	JAXGEAR_DOCS_EXECUTE=1 NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
 
 clean:
 	rm -rf $(VENV) results .pytest_cache

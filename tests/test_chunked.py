@@ -65,3 +65,19 @@ def test_a_store_with_other_settings_is_refused(tmp_path, capsys):
     assert main([*ARGS, "--out", str(out), "--resume"]) == 2
     assert "other settings" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_ctrl_c_says_where_the_finished_chunks_are(tmp_path):
+    out = tmp_path / "m.nc"
+    store = tmp_path / "m.nc.zarr"
+    proc = subprocess.Popen([sys.executable, "-m", "jaxgear.cli", *ARGS, "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    deadline = time.time() + 240
+    while _recorded(store) < 1:
+        assert proc.poll() is None and time.time() < deadline, "the chunked run ended or stalled"
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode == 130 and err.count("\n") == 1, err
+    assert f"the finished chunks stay in {store}: --resume continues the map" in err
+    assert _recorded(store) >= 1 and not out.exists()

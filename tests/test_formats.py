@@ -51,3 +51,10 @@ def test_netcdf3_files_of_earlier_versions_still_read(tmp_path):
     ds = read_netcdf(old)
     np.testing.assert_array_equal(ds["ppv_Xm2"].values, _result()["ppv_Xm2"].values)
     assert list(ds["regime"].values[:2]) == ["period-1", "period-1"]
+
+
+def test_a_result_opens_lazily_as_dask_arrays(tmp_path):
+    write_netcdf(_result(), tmp_path / "m.nc")
+    with xr.open_dataset(tmp_path / "m.nc", chunks={}) as ds:
+        assert ds["ppv_Xm2"].chunks is not None  # dask: nothing read yet
+        np.testing.assert_array_equal(ds["ppv_Xm2"].mean().compute(), _result()["ppv_Xm2"].mean())

@@ -39,8 +39,8 @@ def simulation_dataset(sim: Simulation, **settings) -> xr.Dataset:
     coords = {
         "order": ("order", order, {"units": "1", "long_name": "f / f_forcing (the stroboscopic frequency 1/T)"}),
         "time": ("time", t, {"units": model.time_unit, "long_name": "time"}),
-        "period": ("period", np.arange(PX.shape[0]), {"long_name": "period index k, t_k = t_0 + k T"}),
-        "state": ("state", np.array(state_names)),
+        "period": ("period", np.arange(PX.shape[0]), {"units": "1", "long_name": "period index k, t_k = t_0 + k T"}),
+        "state": ("state", np.array(state_names), {"long_name": "state component (coordinates, then rates)"}),
     }
     data = {}
     for j, name in enumerate(names):
@@ -57,14 +57,16 @@ def simulation_dataset(sim: Simulation, **settings) -> xr.Dataset:
     coordinates = model.coordinates
     if coordinates is not None:
         n = len(coordinates)
-        coords["coordinate"] = ("coordinate", np.array(coordinates))
-        data["q"] = (("time", "coordinate"), y[:, :n], {"long_name": "coordinates"})
-        data["qdot"] = (("time", "coordinate"), y[:, n:], {"long_name": "rates"})
+        coords["coordinate"] = ("coordinate", np.array(coordinates), {"long_name": "generalised coordinate"})
+        # one variable over coordinates of several kinds (translations, rotations): each in its own SI unit
+        data["q"] = (("time", "coordinate"), y[:, :n], {"long_name": "coordinates (SI: m or rad each)"})
+        data["qdot"] = (("time", "coordinate"), y[:, n:], {"long_name": "rates (SI: m/s or rad/s each)"})
     else:
         data["y"] = (("time", "state"), y, {"long_name": "state"})
     data["final_state"] = ("state", np.asarray(sim.final_y), {"long_name": "state at the end, for continuation"})
     status = int(sim.status)
-    data["status"] = ((), status, {"long_name": "0 ok, 1 diverged, 2 max_steps", "flag_meanings": STATUS[status]})
+    data["status"] = ((), status, {"units": "1", "long_name": "0 ok, 1 diverged, 2 max_steps",
+                                   "flag_meanings": STATUS[status]})
     attrs = dict(model=model.name, label=model.label(), observables=",".join(names),
                  steps_per_period=sim.steps_per_period,
                  samples_per_period=sim.samples_per_period, period=float(sim.period),

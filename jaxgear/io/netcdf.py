@@ -1,7 +1,10 @@
 """Results to netCDF-4/HDF5 files (`h5netcdf`), compressed, with CF-style attributes, written atomically.
 
-Every numeric variable is stored zlib-compressed (level 4, byte shuffle: lossless; sweep
-results shrink ~2-5x); every file carries CF's `Conventions`, `source` and `history` (the
+Every numeric variable is stored zlib-compressed (level 4, byte shuffle: lossless). Float64
+samples of irregular motion hardly compress (the paper's Fig. 16 result: 5.9 MB as netCDF-3,
+5.2 MB; Figs. 11/13: 3.95 -> 3.40 MB), and HDF5's own structure adds ~50 kB to a small file;
+what netCDF-4 brings is chunked, lazily read, unlimited-size files that every tool of the
+field opens. Every file carries CF's `Conventions`, `source` and `history` (the
 jaxgear version and the command line: `jaxgear.io.provenance`) beside the model's parameters
 that the dataset's own attributes hold. Reading accepts what earlier versions wrote too
 (netCDF-3 through scipy), by the file's signature.

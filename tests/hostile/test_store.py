@@ -178,3 +178,10 @@ def test_the_store_is_removed_only_after_the_merged_result_reads_back(tmp_path, 
     with pytest.raises(ParameterError, match="did not read back as written"):
         resume(out)
     assert store.exists()
+
+
+def test_an_interrupted_store_opens_with_xarray_and_shows_its_finished_rows(tmp_path):
+    out, store = interrupted(tmp_path)
+    with xr.open_zarr(str(store), zarr_format=2, consolidated=False) as ds:
+        assert ds.sizes[AXIS] == 5 and list(ds[AXIS].values) == list(VALUES)
+        np.testing.assert_array_equal(ds["mle"].values[:3], expected()[:3])

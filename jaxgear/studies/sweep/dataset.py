@@ -30,10 +30,10 @@ def sweep_dataset(model: Model, grid: Grid, param, res: dict, sweep, directions,
     lead_dims, coords = [], {}
     if directions is not None and sweep == "both":
         lead_dims.append("direction")
-        coords["direction"] = ("direction", np.array(directions))
+        coords["direction"] = ("direction", np.array(directions), {"long_name": "sweep direction of the continuation"})
     if param is not None:
         lead_dims.append(param)
-        coords[param] = (param, values, {"units": model.axis_unit(param)})
+        coords[param] = (param, values, {"units": model.axis_unit(param), "long_name": param.replace("_", " ")})
     axis = model.speed_axis
     if axis is not None:
         lead_dims.append(axis)
@@ -78,7 +78,8 @@ def sweep_dataset(model: Model, grid: Grid, param, res: dict, sweep, directions,
     status = np.where(ok, "ok", "diverged").astype(object)
     data["regime"] = (dims, shape(regime).astype(str),
                       {"long_name": "periodic-n | quasi-periodic | irregular | chaotic (with mle) | failed"})
-    data["period"] = (dims, shape(period), {"long_name": "period of the Poincare sequence in forcing periods (0: none)"})
+    data["period"] = (dims, shape(period), {"units": "1",
+                                            "long_name": "period of the Poincare sequence in forcing periods (0: none)"})
     data["status"] = (dims, shape(status).astype(str), {"long_name": "ok | diverged"})
     if ensemble:
         K = ok.shape[-1]
