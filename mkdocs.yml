@@ -48,6 +48,7 @@ nav:
       - Analysis: api/analysis.md
       - Integration: api/integrate.md
       - Placement: api/placement.md
+      - Progress: api/progress.md
       - Input/output: api/io.md
       - Figures: api/plot.md
 

@@ -28,9 +28,10 @@ import time
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, ProgressColumn, SpinnerColumn, TextColumn, TimeElapsedColumn
 from rich.progress import Progress as _Display
+from rich.table import Column
 from rich.text import Text
 
-__all__ = ["Progress", "quiet", "is_quiet", "tick", "live"]
+__all__ = ["Progress", "quiet", "is_quiet", "tick", "live", "abandon"]
 
 _QUIET = False
 _lock = threading.RLock()
@@ -52,6 +53,21 @@ def live() -> bool:
     """Whether a live bar is showing now (a sweep then compiles its `tick` callback in)."""
     with _lock:
         return bool(_open) and _open[-1].live
+
+
+def abandon() -> None:
+    """Clear the live bars and show the cursor again, for a process about to end at once (Ctrl-C): the bars'
+    own thread and locks are left alone (the work's thread may hold them), only the terminal is restored."""
+    display = _display
+    if display is None:
+        return
+    lines = max(1, len(display.tasks))
+    out = display.console.file
+    try:
+        out.write("\r\x1b[2K" + "\x1b[1A\x1b[2K" * (lines - 1) + "\x1b[?25h")
+        out.flush()
+    except (OSError, ValueError):  # the terminal is gone: nothing to restore
+        pass
 
 
 def tick(count, *_after) -> None:
@@ -114,9 +130,16 @@ class Progress:
             _open.append(self)
             if self.live:
                 if _display is None:
-                    _display = _Display(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(),
-                                        MofNCompleteColumn(), _Rate(), _Eta(), TimeElapsedColumn(),
-                                        TextColumn("{task.fields[note]}"), console=self.console, transient=True)
+                    # one row per task, never wrapped (a narrow terminal cuts the label and the note instead),
+                    # so the rows a Ctrl-C must clear are the tasks (`abandon`)
+                    cut = dict(no_wrap=True, overflow="ellipsis")
+                    _display = _Display(SpinnerColumn(), TextColumn("{task.description}", table_column=Column(
+                                            ratio=2, min_width=8, **cut)),
+                                        BarColumn(bar_width=16), MofNCompleteColumn(table_column=Column(**cut)),
+                                        _Rate(table_column=Column(**cut)), _Eta(table_column=Column(**cut)),
+                                        TimeElapsedColumn(table_column=Column(**cut)),
+                                        TextColumn("{task.fields[note]}", table_column=Column(ratio=1, **cut)),
+                                        console=self.console, transient=True, expand=True)
                     _display.start()
                 self._display = _display
                 self.task = _display.add_task(self.label, total=self.total, rate=None, eta=None, unit=self.unit,

@@ -148,6 +148,8 @@ def test_the_continuation_command(tmp_path):
     with xr.open_dataset(out) as ds:
         assert list(ds["bifurcation"].values).count("grazing") == 1 and ds["stable"].values.all()  # no fold above 1
         assert set(ds.data_vars) >= {"multiplier_abs", "multiplier_angle", "stable", "bifurcation", "ppv_X", "section_state"}
+        assert all("long_name" in v.attrs for v in ds.variables.values())  # CF: every variable says what it is
+        assert all("units" in v.attrs for n, v in ds.variables.items() if v.dtype.kind in "fi" and n != "section_state")
     assert fig.stat().st_size > 0
     assert main(["continuation", *pair, "--param", "frequency", "--values", "1.3", "--out", str(tmp_path / "x.nc")]) == 2
     assert main(["continuation", *pair, "--param", "frequency", "--values", "1.2:1.0", "--out", str(out)]) == 2  # exists

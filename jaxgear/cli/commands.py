@@ -64,7 +64,7 @@ def _show_version(value: bool) -> None:
 @app.callback()
 def setup(
     show_version: bool = typer.Option(False, "--version", callback=_show_version, is_eager=True, help="Print jaxgear's version and exit."),
-    quiet: bool = typer.Option(False, "--quiet", help="No progress display (also accepted after the command). Without a terminal only a one-line summary is printed at the end."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress at all, not even the summary line (also accepted after the command). Without it: a live bar in a terminal, else one summary line on stderr at the end."),
     devices: Optional[int] = typer.Option(None, "--devices", help="XLA devices this host is split into (default: one per core; a GPU is used when present)."),
     distributed: bool = typer.Option(False, "--distributed", help="Join a multi-process run (jax.distributed): from the cluster's environment, or from the three options below."),
     coordinator: Optional[str] = typer.Option(None, "--coordinator", help="Distributed: host:port of process 0."),
@@ -655,6 +655,7 @@ def main(argv: list[str] | None = None) -> int:
             worker.join(0.1)
     except KeyboardInterrupt:
         note = f"error: interrupted (Ctrl-C); {_kept()}\n"
+        reporting.abandon()
         release_all()
         os.write(2, note.encode())
         os._exit(EXIT_INTERRUPTED)
@@ -662,7 +663,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 # Options that may be given more than once (each time adds a value); any other given twice is refused.
-REPEATABLE = ("--set", "--objective", "--param", "--bounds")
+REPEATABLE = ("--set", "--objective", "--param", "--bounds", "--quiet")
 
 
 def _check_repeats(argv: list[str]) -> None:
@@ -684,7 +685,7 @@ def _check_repeats(argv: list[str]) -> None:
 def _quiet_first(args: list[str]) -> list[str]:
     """`--quiet` is an option of jaxgear itself; given after the command it is moved before it (not past `--`)."""
     end = args.index("--") if "--" in args else len(args)
-    if "--quiet" not in args[1:end]:
+    if "--quiet" not in args[:end]:
         return args
     return ["--quiet"] + [a for i, a in enumerate(args) if not (a == "--quiet" and i < end)]
 

@@ -28,7 +28,8 @@ from typing import Callable, Iterable
 
 from jaxgear.params import ParameterError
 
-__all__ = ["OutputError", "check_outputs", "write_atomic", "lock", "written", "release_all", "OUTPUT_SUFFIXES"]
+__all__ = ["OutputError", "check_outputs", "write_atomic", "lock", "written", "release_all", "process_alive",
+           "OUTPUT_SUFFIXES"]
 
 _written: list[str] = []
 _temporaries: set[Path] = set()  # being written now
@@ -159,7 +160,8 @@ def _umask() -> int:
     return mask
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether process `pid` is running (a lock or temporary file of a process that is gone may be taken over)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -194,7 +196,7 @@ def _sweep_leftovers(path: Path) -> None:
     folder = path.parent if str(path.parent) else Path(".")
     for tmp in folder.glob(f".{path.name}.*.part"):
         parts = tmp.name[len(path.name) + 2:].split(".")
-        if parts and parts[0].isdigit() and not _alive(int(parts[0])):
+        if parts and parts[0].isdigit() and not process_alive(int(parts[0])):
             with contextlib.suppress(OSError):
                 tmp.unlink()
 
@@ -210,7 +212,7 @@ def _acquire(path: Path) -> Path:
                 pid = int(lock_path.read_text().strip() or 0)
             except (OSError, ValueError):
                 pid = 0
-            if pid and _alive(pid):
+            if pid and process_alive(pid):
                 raise ParameterError(f"{path} is being written by another run (pid {pid}, {lock_path}): wait for "
                                      "it, or choose another output") from None
             with contextlib.suppress(OSError):  # a lock left by a dead process

@@ -29,13 +29,14 @@ import json
 import os
 import shutil
 import sys
+import warnings
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import xarray as xr
 
-from jaxgear.io.files import lock
+from jaxgear.io.files import OutputError, lock, process_alive
 from jaxgear.io.netcdf import read_netcdf, write_netcdf
 from jaxgear.params import ParameterError
 from jaxgear.placement import devices
@@ -58,8 +59,8 @@ def store_path(out: Path) -> Path:
 
 
 def in_progress() -> list[Path]:
-    """The stores this process is filling now (for the note printed on Ctrl-C)."""
-    return sorted(_open_stores)
+    """The stores this process is filling now and that hold a chunk (for the note printed on Ctrl-C)."""
+    return sorted(p for p in _open_stores if p.is_dir())
 
 
 def _digest(settings: dict) -> str:
@@ -99,25 +100,35 @@ def run_chunked(run: Callable[[np.ndarray], xr.Dataset], axis: str, values: np.n
         if plan[0]:
             raise refused or ParameterError(f"process 0 refused the run of {out} (its error says why)")
         todo = [n for n in range(len(starts)) if not plan[1 + n]]
-        _open_stores.add(store)
+        if leader:
+            _open_stores.add(store)
         try:
             with Progress(out.name, len(values) * points_per_unit, enabled=progress and leader) as bar:
                 bar.skip(sum(len(pieces[n]) for n in range(len(starts)) if plan[1 + n]) * points_per_unit)
                 for n in todo:
                     ds = run(pieces[n])
                     if leader:
-                        if record is None:
-                            record = _create(store, ds, axis, values, chunk, key, settings)
-                        _write_chunk(store, record, ds, axis, n, starts[n], pieces[n])
+                        try:
+                            if record is None:
+                                record = _create(store, ds, axis, values, chunk, key, settings)
+                            _write_chunk(store, record, ds, axis, n, starts[n], pieces[n])
+                        except OSError as err:
+                            raise OutputError(f"could not write chunk {n + 1} into {store}: "
+                                              f"{err.strerror or err} (the chunks recorded before it are kept)") \
+                                from None
                     bar.advance(len(pieces[n]) * points_per_unit, f"chunk {n + 1}/{len(starts)}")
         finally:
             _open_stores.discard(store)
         if not leader:
             return None
-        merged = _merge(store, record, axis)
+        merged = _merge(store, record, axis, len(starts))
         write_netcdf(merged, out)
         _check_merged(out, axis, values, merged, store)
-        shutil.rmtree(store)
+        try:
+            shutil.rmtree(store)
+        except OSError as err:  # the result is written and verified: a store left behind is only clutter
+            say(f"warning: wrote {out}, but could not remove its store {store}: {err.strerror or err}; remove it "
+                "by hand")
     return merged
 
 
@@ -145,17 +156,91 @@ def _read_record(store: Path) -> dict:
 def _open_store(store: Path, key: str, resume: bool) -> dict | None:
     """The record of the store there, checked to belong to this run (refused otherwise); None when there is none."""
     if not (store.exists() or store.is_symlink()):
+        _sweep_half_made(store)
         return None
+    if store.is_symlink():
+        raise ParameterError(f"{store} is a link: the map's store must be a folder of its own (move it there)")
     if not store.is_dir():
         raise ParameterError(f"{store} is in the way of the map's store: it is not a folder")
     if not resume:
         raise ParameterError(f"{store} holds an interrupted run: add --resume to continue it, or delete it")
     record = _read_record(store)
     if record["key"] != key:
-        raise ParameterError(f"{store} was made with other settings: delete it or choose another --out")
-    if record.get("format") != STORE_FORMAT or not isinstance(record.get("chunks"), dict):
-        raise ParameterError(f"{store} was written by another version of jaxgear: delete it to start again")
+        raise ParameterError(f"{store} was made with other settings (the values, --chunk, the model, its parameters "
+                             "or the sweep's options differ): delete it or choose another --out")
+    if record.get("format") != STORE_FORMAT or not isinstance(record.get("chunks"), dict) or \
+            not isinstance(record.get("layout"), dict):
+        raise ParameterError(f"{store} was written by another version of jaxgear (another store format): delete it "
+                             "to start again")
+    changed = _layout_changes(store, record)
+    if changed:
+        raise ParameterError(f"{store}: {changed}, not as the store was laid out: delete it to start again")
+    if not all(os.access(p, os.W_OK) for p in [store, *(q for q in store.rglob("*") if q.is_dir())]):
+        raise ParameterError(f"{store} is not writable: make it writable to resume, or delete it")
     return record
+
+
+def _sweep_half_made(store: Path) -> None:
+    """Remove stores being laid out by processes that are gone (a kill during `_create`)."""
+    for tmp in store.parent.glob(f".{store.name}.*.part"):
+        pid = tmp.name[len(store.name) + 2:].split(".")[0]
+        if pid.isdigit() and not process_alive(int(pid)):
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _layout(store: Path) -> dict:
+    """Each array's zarr metadata (dtype, shape, chunks, fill value, dimensions) and the SHA-256 of the values of
+    the arrays not along the chunked axis (they are written once, when the store is laid out)."""
+    import zarr
+
+    group = zarr.open_group(str(store), mode="r", zarr_format=2)
+    layout = {}
+    with warnings.catch_warnings():  # a damaged member is reported by the comparison, in one line
+        warnings.simplefilter("ignore")
+        arrays = list(group.arrays())
+    for name, array in arrays:
+        meta = array.metadata.to_dict()
+        layout[name] = dict(dtype=str(meta.get("dtype")), shape=list(array.shape), chunks=list(array.chunks),
+                            fill_value=str(meta.get("fill_value")),
+                            dims=list(array.attrs.get("_ARRAY_DIMENSIONS", [])))
+    return layout
+
+
+def _fixed_digest(ds: xr.Dataset, axis: str) -> str:
+    """SHA-256 of the variables that do not lie along the chunked axis (a sweep's speeds, its sample index)."""
+    h = hashlib.sha256()
+    for name in sorted(str(k) for k in ds.variables):
+        if axis in ds[name].dims:
+            continue
+        data = np.asarray(ds[name].values)
+        h.update(name.encode() + str(data.shape).encode() + str(data.dtype).encode())
+        h.update(np.ascontiguousarray(data).tobytes() if data.dtype.kind != "O" else repr(data.tolist()).encode())
+    return h.hexdigest()
+
+
+def _layout_changes(store: Path, record: dict) -> str | None:
+    """What of the store's layout differs from the one recorded when it was laid out (None: nothing)."""
+    try:
+        now = _layout(store)
+    except Exception as err:  # unreadable array metadata: zarr raises many kinds
+        return f"its arrays cannot be read ({type(err).__name__})"
+    for name, laid in record["layout"].items():
+        if name not in now:
+            return f"the array {name} is missing"
+        for key, value in laid.items():
+            if now[name].get(key) != value:
+                return f"the {key} of {name} is {now[name].get(key)} (laid out as {value})"
+    extra = sorted(set(now) - set(record["layout"]))
+    if extra:
+        return f"it holds an array {extra[0]} it was not laid out with"
+    try:
+        with _open(store) as ds:
+            fixed = _fixed_digest(ds, record["axis"])
+    except Exception as err:
+        return f"its variables cannot be opened ({type(err).__name__})"
+    if fixed != record.get("fixed_sha256"):
+        return "the values of its variables not along the chunked axis (speeds, sample index) were changed"
+    return None
 
 
 def _text(var: xr.DataArray) -> bool:
@@ -193,7 +278,12 @@ def _create(store: Path, ds: xr.Dataset, axis: str, values: np.ndarray, chunk: i
     shutil.rmtree(tmp, ignore_errors=True)
     try:
         template.to_zarr(str(tmp), mode="w", compute=False, encoding=encoding, **_ZARR)
-        # the axis values are written now, whole (not a region at a time): a region is later checked against them
+        import zarr
+
+        record["layout"] = _layout(tmp)  # as zarr wrote it: a resumed run refuses a store whose layout changed
+        with _open(tmp) as laid:
+            record["fixed_sha256"] = _fixed_digest(laid, axis)
+        zarr.open_group(str(tmp), mode="r+", zarr_format=2).attrs[RECORD] = record
         os.replace(tmp, store)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -242,6 +332,12 @@ def _write_chunk(store: Path, record: dict, ds: xr.Dataset, axis: str, n: int, s
         written = back.isel({axis: window}).load()
     if not np.array_equal(np.asarray(written[axis].values), np.asarray(piece)):
         raise ParameterError(f"{store}: chunk {n + 1} did not read back at its place; the store is kept as it is")
+    for name, var in region.data_vars.items():
+        back = np.asarray(written[name].values)
+        if back.dtype != var.dtype or not np.array_equal(back, np.asarray(var.values),
+                                                         equal_nan=back.dtype.kind in "fc"):
+            raise ParameterError(f"{store}: chunk {n + 1}'s {name} did not read back as computed; the store is kept "
+                                 "as it is")
     record["chunks"][f"{n:05d}"] = dict(sha256=_region_digest(written, axis, n),
                                         elapsed_s=float(ds.attrs.get("elapsed_s", 0.0)),
                                         n_points=int(ds.attrs.get("n_points", 0)),
@@ -253,6 +349,10 @@ def _write_chunk(store: Path, record: dict, ds: xr.Dataset, axis: str, n: int, s
 def _verified(store: Path, record: dict, axis: str, pieces: list, say) -> list[bool]:
     """Which chunks the store holds intact (readable, at their place, matching their checksum); why not, said."""
     starts = np.cumsum([0] + [len(p) for p in pieces])
+    ours = {f"{n:05d}" for n in range(len(pieces))}
+    for key in sorted(set(record["chunks"]) - ours):
+        say(f"{store.name}: a record of chunk {key!r} is not of this map: dropped")
+        record["chunks"].pop(key)
     try:
         whole = _open(store)
     except Exception:
@@ -286,16 +386,21 @@ def _verified(store: Path, record: dict, axis: str, pieces: list, say) -> list[b
     return kept
 
 
-def _merge(store: Path, record: dict, axis: str) -> xr.Dataset:
+def _merge(store: Path, record: dict, axis: str, n_chunks: int) -> xr.Dataset:
     """The whole map from the store, in memory, with the per-chunk counts summed."""
+    keys = [f"{n:05d}" for n in range(n_chunks)]
+    if sorted(record["chunks"]) != keys:
+        raise ParameterError(f"{store} records other chunks than the map's {n_chunks}: the store is kept as it is")
     with _open(store) as ds:
         merged = ds.load()
+    if _fixed_digest(merged, axis) != record["fixed_sha256"]:
+        raise ParameterError(f"{store}: its variables not along {axis} changed while the map ran; the store is kept")
     merged.attrs.pop(RECORD, None)
     for name, var in merged.variables.items():
         var.encoding = {}
         if _text(var):  # back to the narrowest width that holds the texts (the store's is fixed)
             merged[name] = var.copy(data=np.array(np.asarray(var.values).tolist(), dtype=str))
-    entries = [record["chunks"][k] for k in sorted(record["chunks"])]
+    entries = [record["chunks"][k] for k in keys]
     merged.attrs["elapsed_s"] = float(sum(e["elapsed_s"] for e in entries))
     merged.attrs["n_points"] = int(sum(e["n_points"] for e in entries))
     merged.attrs["n_failed"] = int(sum(e["n_failed"] for e in entries))

@@ -185,3 +185,48 @@ def test_an_interrupted_store_opens_with_xarray_and_shows_its_finished_rows(tmp_
     with xr.open_zarr(str(store), zarr_format=2, consolidated=False) as ds:
         assert ds.sizes[AXIS] == 5 and list(ds[AXIS].values) == list(VALUES)
         np.testing.assert_array_equal(ds["mle"].values[:3], expected()[:3])
+
+
+def _edit_array_metadata(store, name, **changes):
+    meta = json.loads((store / name / ".zarray").read_text())
+    meta.update(changes)
+    (store / name / ".zarray").write_text(json.dumps(meta))
+
+
+@pytest.mark.parametrize("damage, message", [
+    ("dtype", "the dtype of mle is"),
+    ("fill_value", "the fill_value of mle is"),
+    ("array_gone", "the array mle is missing"),
+    ("speeds", "not along the chunked axis"),
+    ("link", "is a link"),
+])
+def test_a_store_whose_layout_was_changed_is_refused_never_merged(tmp_path, damage, message):
+    out, store = interrupted(tmp_path)
+    if damage == "dtype":  # the chunk would be cast into it silently
+        _edit_array_metadata(store, "mle", dtype="<i8", fill_value=0)
+    elif damage == "fill_value":
+        _edit_array_metadata(store, "mle", fill_value=0)
+    elif damage == "array_gone":
+        (store / "mle" / ".zarray").unlink()
+    elif damage == "speeds":  # written once, when the store was laid out: not a chunk's to repair
+        import zarr
+
+        zarr.open_array(str(store / "rpm"), mode="r+", zarr_format=2)[:] = [1.0, 2.0, 9.0]
+    elif damage == "link":
+        moved = tmp_path / "elsewhere.zarr"
+        store.rename(moved)
+        store.symlink_to(moved, target_is_directory=True)
+    with pytest.raises(ParameterError, match=message):
+        resume(out)
+    assert not out.exists()
+
+
+def test_a_record_of_a_chunk_the_map_does_not_have_is_dropped(tmp_path):
+    out, store = interrupted(tmp_path)
+    attrs = attrs_of(store)
+    attrs[RECORD]["chunks"]["00007"] = dict(attrs[RECORD]["chunks"]["00000"])
+    set_attrs(store, attrs)
+    said = []
+    ds, calls = resume(out, said)
+    assert calls == [[4.0], [5.0]] and any("'00007' is not of this map" in line for line in said)
+    assert ds.attrs["n_points"] == 15 and ds.attrs["chunks"] == 5

@@ -204,6 +204,7 @@ def follow_branch(model: Model, name: str, start: float, stop: float, *, periods
     labels = [""]
     meas = [measures(points[0])]
     with Progress(f"branch of period-{periods} orbits along {name}", None, "orbits", enabled=progress) as bar:
+        bar.advance(1, note=f"{name} = {start:.6g}")
         reason = "reached the end of the range"
         h = ds
         while True:
@@ -245,7 +246,6 @@ def follow_branch(model: Model, name: str, start: float, stop: float, *, periods
                 arclength.append(arclength[-1] + h)
                 labels.append("")
                 h = min(ds_max, h * 1.5) if new.iterations <= 3 else (h * 0.5 if new.iterations >= 6 else h)
-            bar.advance(1, note=f"{name} = {points[-1].lam:.6g}" + (f", {labels[-1]}" if labels[-1] else ""))
             last = points[-1].lam
             if (last - stop) * sign > 0 or (last - start) * sign < -abs(stop - start) * 1e-9:
                 reason = (f"left the range [{min(start, stop):g}, {max(start, stop):g}] after {name} = "
@@ -253,6 +253,7 @@ def follow_branch(model: Model, name: str, start: float, stop: float, *, periods
                 for kept in (points, meas, arclength, labels):
                     kept.pop()  # only orbits inside the range are kept
                 break
+            bar.advance(1, note=f"{name} = {last:.6g}" + (f", {labels[-1]}" if labels[-1] else ""))
     return _dataset(model, name, periods, steps, points, meas, arclength, labels, reason, start, stop)
 
 
@@ -328,29 +329,41 @@ def _dataset(model, name, periods, steps, points, meas, arclength, labels, reaso
     mu = np.full((len(points), n_mu), np.nan, dtype=complex)
     for i, p in enumerate(points):
         mu[i, : p.mu.size] = p.mu
+    one = {"units": "1"}
     data = {
-        name: ("point", np.array([p.lam for p in points])),
-        "arclength": ("point", np.array(arclength)),
-        "section_state": (("point", "state"), np.stack([p.y for p in points])),
-        "multiplier_abs": (("point", "multiplier"), np.abs(mu)),
-        "multiplier_angle": (("point", "multiplier"), np.angle(mu)),
-        "stable": ("point", np.array([np.max(np.abs(p.mu)) < 1.0 for p in points])),
-        "bifurcation": ("point", np.array(labels, dtype=object)),
-        "iterations": ("point", np.array([p.iterations for p in points])),
-        "residual": ("point", np.array([p.residual for p in points])),
+        name: ("point", np.array([p.lam for p in points]), {"units": model.axis_unit(name),
+                                                            "long_name": f"continuation parameter {name}"}),
+        "arclength": ("point", np.array(arclength), dict(one, long_name="scaled arclength along the branch")),
+        "section_state": (("point", "state"), np.stack([p.y for p in points]),
+                          {"long_name": "state at t = 0 mod N T (each component in its own unit)"}),
+        "multiplier_abs": (("point", "multiplier"), np.abs(mu), dict(one, long_name="|Floquet multiplier|")),
+        "multiplier_angle": (("point", "multiplier"), np.angle(mu),
+                             {"units": "rad", "long_name": "argument of the Floquet multiplier"}),
+        "stable": ("point", np.array([np.max(np.abs(p.mu)) < 1.0 for p in points]),
+                   {"long_name": "every multiplier inside the unit circle"}),
+        "bifurcation": ("point", np.array(labels, dtype=object), {"long_name": "bifurcation located here (or empty)"}),
+        "iterations": ("point", np.array([p.iterations for p in points]),
+                       dict(one, long_name="Newton iterations of the corrector")),
+        "residual": ("point", np.array([p.residual for p in points]), dict(one, long_name="corrector residual")),
     }
     for j, obs in enumerate(model.observables):
+        unit = model.output_units[j] if j < len(model.output_units) else "1"
         mx = np.array([m[0][j] for m in meas])
         mn = np.array([m[1][j] for m in meas])
-        data[f"ppv_{obs}"] = ("point", mx - mn)
-        data[f"max_{obs}"] = ("point", mx)
-        data[f"min_{obs}"] = ("point", mn)
-        data[f"rms_{obs}"] = ("point", np.sqrt(np.array([m[2][j] for m in meas])))
+        data[f"ppv_{obs}"] = ("point", mx - mn, {"units": unit, "long_name": f"peak-to-peak {obs} over the orbit"})
+        data[f"max_{obs}"] = ("point", mx, {"units": unit, "long_name": f"maximum of {obs} over the orbit"})
+        data[f"min_{obs}"] = ("point", mn, {"units": unit, "long_name": f"minimum of {obs} over the orbit"})
+        data[f"rms_{obs}"] = ("point", np.sqrt(np.array([m[2][j] for m in meas])),
+                              {"units": unit, "long_name": f"RMS of {obs} over the orbit"})
     if meas[0][3].size:
         per_period = np.stack([m[3] for m in meas])  # (point, period, margin)
-        data["contact_margin_min"] = (("point", "margin"), per_period.min(axis=1))
-        data["contact_lost_periods"] = (("point", "margin"), (per_period < 0).sum(axis=1))
-    ds = xr.Dataset(data, coords={"point": np.arange(len(points)), "state_name": ("state", list(model.state_names))})
+        data["contact_margin_min"] = (("point", "margin"), per_period.min(axis=1),
+                                      dict(one, long_name="smallest contact margin over the orbit (< 0: contact lost)"))
+        data["contact_lost_periods"] = (("point", "margin"), (per_period < 0).sum(axis=1),
+                                        dict(one, long_name="periods of the orbit that lose contact"))
+    ds = xr.Dataset(data, coords={"point": ("point", np.arange(len(points)), {"units": "1",
+                                                                         "long_name": "orbit index along the branch"}),
+                                  "state_name": ("state", list(model.state_names), {"long_name": "state component"})})
     ds.attrs.update(model=model.name, param=name, periods=int(periods), steps=int(steps), start=start, stop=stop,
                     stop_reason=reason, n_bifurcations=int(sum(bool(s) for s in labels)))
     return ds
