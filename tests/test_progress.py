@@ -96,3 +96,20 @@ def test_the_command_line_prints_a_summary_and_quiet_anywhere_silences_it(tmp_pa
     assert capsys.readouterr().err == ""
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"jaxgear {jg.__version__}"
+
+
+def test_abandon_clears_the_live_rows_and_shows_the_cursor():
+    from rich.console import Console
+
+    from jaxgear import progress
+
+    screen = io.StringIO()
+    console = Console(file=screen, force_terminal=True, width=60)
+    with progress.Progress("a long label of a map file.nc", 10, console=console) as outer:
+        with progress.Progress("an inner sweep with a long label", 5, console=console) as inner:
+            inner.advance(2, note="a note that would not fit in sixty columns at all")
+            progress._display.refresh()
+            progress.abandon()  # what Ctrl-C does before the process ends
+            drawn = screen.getvalue()
+            assert drawn.endswith("\r\x1b[2K\x1b[1A\x1b[2K\x1b[?25h")  # two rows cleared, the cursor back
+            outer.advance(1)
