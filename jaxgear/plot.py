@@ -160,14 +160,17 @@ def caption(ds=None, attrs: Mapping | None = None) -> str:
     attrs = dict(getattr(ds, "attrs", {}) if attrs is None else attrs)
     parts = [f"jaxgear {provenance.version()}"]
     model = str(attrs.get("model", "")).strip()
-    if model:
+    label = str(attrs.get("label", "")).strip()
+    if model and not label.startswith(f"gear {attrs.get('gear')}"):  # a simulation's label names its gear already
         parts.append(model + (f", gear {attrs['gear']}" if "gear" in attrs else ""))
+    elif model:
+        parts.append(model)
     if isinstance(ds, xr.Dataset):
         for name in dict.fromkeys((attrs.get("param"), attrs.get("speed_axis") or ("rpm" if "rpm" in ds.coords else None))):
             if name and name in ds.variables and ds[name].ndim == 1:
                 parts.append(_range(ds, name))
-    if "label" in attrs:
-        parts.append(str(attrs["label"]))
+    if label:
+        parts.append(label)
     return " · ".join(parts)
 
 
