@@ -106,16 +106,16 @@ def _figure(sim, bif, ly, path):
     X, V = np.asarray(sim.X[:, 0]), np.asarray(sim.Xdot[:, 0])
     axes[0].plot(X, V, lw=0.2, color="0.6")
     axes[0].plot(np.asarray(sim.poincare_X[:, 0]), np.asarray(sim.poincare_Xdot[:, 0]), ".", ms=2, color="C3")
-    axes[0].set(xlabel="x", ylabel="x'", title="B = 7.5: phase portrait and Poincare section (t = 2 pi k)")
+    axes[0].set(xlabel="x (-)", ylabel="x' (-)", title="B = 7.5: phase portrait and Poincare section (t = 2 pi k)")
     for d, colour in ((0, "C0"), (1, "C3")):
         B = bif["forcing"].values
         P = bif["x"].isel(direction=d).values
         axes[1].plot(np.repeat(B, P.shape[1]), P.ravel(), ".", ms=0.8, color=colour, alpha=0.5,
                      label=str(bif["direction"].values[d]))
-    axes[1].set(xlabel="forcing amplitude B", ylabel="x at t = 2 pi k", title="bifurcation diagram (k = 0.05)")
+    axes[1].set(xlabel="forcing amplitude B (-)", ylabel="x at t = 2 pi k (-)", title="bifurcation diagram (k = 0.05)")
     axes[1].legend(fontsize=8)
     axes[2].plot(bif["forcing"].values, bif["ppv_x"].isel(direction=0).values, label="PPV x (forward)")
-    axes[2].set(xlabel="forcing amplitude B", ylabel="PPV of x",
+    axes[2].set(xlabel="forcing amplitude B (-)", ylabel="PPV of x (-)",
                 title=f"mle at B = 7.5: {float(ly['mle']):.3f} per unit t")
     fig.suptitle("jaxgear with a model of your own: Ueda's oscillator x'' + k x' + x^3 = B cos t")
     fig.savefig(path, dpi=110)

@@ -59,7 +59,7 @@ def main(root=ROOT):
                 ax.axvline(level, color="0.6", lw=0.6, ls="--")
             regime = str(ds["regime"].values[k])
             mle = float(ds["mle"].values[k])
-            ax.set(xlabel=name, ylabel=name + "_dot", title=f"{r:.0f} rpm\npaper: {words}\njaxgear: {regime}, "
+            ax.set(xlabel=f"{name} (-)", ylabel=f"{name}_dot (-)", title=f"{r:.0f} rpm\npaper: {words}\njaxgear: {regime}, "
                                                              f"MLE {mle:.0f} 1/s")
             ax.title.set_fontsize(8)
             rows.append(dict(figure=fig, gear=gear, observable=name, rpm=r, paper=words, regime=regime, mle=mle,

@@ -75,7 +75,7 @@ def bifurcation_rows():
         b = d1[f"ppv_{name}"].sel(direction="backward").values
         reg = d1["regime"].values
         irregular = ranges(rpm, np.any(np.isin(reg, ["irregular", "chaotic"]), axis=0))
-        ours = (f"no irregular motion ({irregular}); regimes {sorted(set(reg.ravel()))}; biggest PPV jump fwd "
+        ours = (f"no irregular motion ({irregular}); regimes {sorted(set(map(str, reg.ravel())))}; biggest PPV jump fwd "
                 f"{biggest_jump(rpm, f)}, bwd {biggest_jump(rpm, b)}; fwd/bwd differ at {bistable(rpm, f, b, 0.05)}")
         verdict = ("**agrees qualitatively**: a hysteresis band with jumps both ways below the mesh-1 resonance "
                    "(16758 rpm linear), ~2000 rpm lower than the paper's; **disagrees** on chaos: none with the published "
@@ -99,7 +99,7 @@ def bifurcation_rows():
     d15 = load("fig15")
     reg = d15["regime"].values.ravel()
     rows.append(("Fig. 15", "TVMS ratio k0/A_k at 11100 rpm: chaos for 3.33-13.72, quasi-periodic 13.72-20",
-                 f"regimes over 3.33-20 (both ways): {sorted(set(reg))}; no threshold",
+                 f"regimes over 3.33-20 (both ways): {sorted(set(map(str, reg)))}; no threshold",
                  "**disagrees**: irregular for every ratio; with E = 20 um the STE, not the TVMS, drives the motion "
                  "(static deflection 6 um << E), as MODEL.md Sec. 8 item 6 predicted; the paper's threshold needs a "
                  "smaller STE (with E = 0-5 um the motion is regular for every ratio)", "examples/paper_bifurcation.py fig15"))
@@ -214,7 +214,7 @@ def _figure(W, f, b, A, p):
     ax.plot(W, f, "o", ms=3, color="C0", label="forward sweep")
     ax.plot(W, b, "x", ms=4, color="C3", label="backward sweep")
     ax.axhline(p.mean_force, color="0.6", ls="--", lw=0.8, label="A = F_m: contact loss")
-    ax.set(xlabel="Omega = w / w_n", ylabel="amplitude (PPV / 2)", ylim=(0, max(1.5 * p.mean_force, np.nanmax(b) * 1.1)),
+    ax.set(xlabel="Omega = w / w_n (-)", ylabel="amplitude, PPV / 2 (-)", ylim=(0, max(1.5 * p.mean_force, np.nanmax(b) * 1.1)),
            title=f"gear pair frequency response, zeta {p.damping_ratio}, F_m {p.mean_force}, F_a {p.force_amplitude}")
     ax.legend(fontsize=8)
     fig.savefig(FIG / "gear_pair_frc.png", dpi=110)
