@@ -58,3 +58,14 @@ def test_a_result_opens_lazily_as_dask_arrays(tmp_path):
     with xr.open_dataset(tmp_path / "m.nc", chunks={}) as ds:
         assert ds["ppv_Xm2"].chunks is not None  # dask: nothing read yet
         np.testing.assert_array_equal(ds["ppv_Xm2"].mean().compute(), _result()["ppv_Xm2"].mean())
+
+
+def test_json_results_say_where_they_came_from(tmp_path):
+    import json
+
+    from jaxgear.io import write_json
+
+    write_json({"objective": "rms_Xm2", "value": float("nan")}, tmp_path / "s.json")
+    data = json.loads((tmp_path / "s.json").read_text())
+    assert data["value"] is None and data["provenance"]["jaxgear_version"] == version()
+    assert data["provenance"]["history"].split(": ", 1)[1]  # the command line

@@ -1,4 +1,4 @@
-"""Results to JSON files: plain data (NaN and inf as null), written atomically."""
+"""Results to JSON files: plain data (NaN and inf as null), with their provenance, written atomically."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxgear.io.files import write_atomic
+from jaxgear.io.provenance import attributes
 
 __all__ = ["plain", "write_json"]
 
@@ -29,6 +30,11 @@ def plain(x):
 
 
 def write_json(data, path: str | Path) -> Path:
-    """Write `plain(data)` to `path` through `files.write_atomic`; process 0 only in a distributed run."""
+    """Write `plain(data)` to `path` through `files.write_atomic`; process 0 only in a distributed run.
+
+    A result (a dict) also gets a `provenance` entry: the jaxgear version, the command line and the
+    time, as a netCDF result's attributes (`provenance.attributes`)."""
+    if isinstance(data, dict) and "provenance" not in data:
+        data = dict(data, provenance=attributes())
     text = json.dumps(plain(data), indent=2, allow_nan=False) + "\n"
     return write_atomic(path, lambda tmp: tmp.write_text(text))
