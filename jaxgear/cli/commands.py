@@ -369,7 +369,7 @@ def continuation_command(
 
                 grid = np.linspace(min(a, b), max(a, b), sweep_points)
                 kw = dict(rpm=grid) if speed else dict(param=axis, values=grid)
-                sweep = run(m, sweep="both", steps=steps, **kw)
+                sweep = run(m, sweep="both", steps=steps, progress=_progress(), **kw)
             branch_figure(ds, plot, sweep=sweep, more=more)
             typer.echo(f"wrote {plot}")
 
