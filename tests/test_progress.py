@@ -113,3 +113,11 @@ def test_abandon_clears_the_live_rows_and_shows_the_cursor():
             drawn = screen.getvalue()
             assert drawn.endswith("\r\x1b[2K\x1b[1A\x1b[2K\x1b[?25h")  # two rows cleared, the cursor back
             outer.advance(1)
+
+
+def test_a_quiet_command_leaves_the_process_as_it_was(tmp_path, capsys):
+    from jaxgear import progress
+
+    assert main(["--quiet", "--version"]) == 0 and not progress.is_quiet()  # --version exits before setting it
+    assert main(["params", "--quiet"]) == 0 and not progress.is_quiet()
+    capsys.readouterr()

@@ -691,6 +691,15 @@ def _quiet_first(args: list[str]) -> list[str]:
 
 
 def _run(argv: list[str] | None) -> int:
+    quiet_before = reporting.is_quiet()  # `--quiet` is this command's: main() called again in one process starts anew
+    try:
+        return _command(argv)
+    finally:
+        reporting.quiet(quiet_before)
+        set_command_line(None)  # results made later in this process (Python calls) record their own program
+
+
+def _command(argv: list[str] | None) -> int:
     try:
         args = list(sys.argv[1:] if argv is None else argv)
         _check_repeats(args)
