@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Callable, Iterable
@@ -192,13 +193,17 @@ def lock(paths: Iterable[Path | None]):
 
 
 def _sweep_leftovers(path: Path) -> None:
-    """Remove temporary files of `path` left by killed runs (their process is gone); a live run's are kept."""
+    """Remove temporaries of `path` left by killed runs (their process is gone): files, and folders (a map's store
+    being laid out); a live run's are kept."""
     folder = path.parent if str(path.parent) else Path(".")
     for tmp in folder.glob(f".{path.name}.*.part"):
         parts = tmp.name[len(path.name) + 2:].split(".")
         if parts and parts[0].isdigit() and not process_alive(int(parts[0])):
-            with contextlib.suppress(OSError):
-                tmp.unlink()
+            if tmp.is_dir() and not tmp.is_symlink():
+                shutil.rmtree(tmp, ignore_errors=True)
+            else:
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
 
 
 def _acquire(path: Path) -> Path:

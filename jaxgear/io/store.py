@@ -36,7 +36,7 @@ from typing import Callable
 import numpy as np
 import xarray as xr
 
-from jaxgear.io.files import OutputError, lock, process_alive
+from jaxgear.io.files import OutputError, lock
 from jaxgear.io.netcdf import read_netcdf, write_netcdf
 from jaxgear.params import ParameterError
 from jaxgear.placement import devices
@@ -156,8 +156,7 @@ def _read_record(store: Path) -> dict:
 def _open_store(store: Path, key: str, resume: bool) -> dict | None:
     """The record of the store there, checked to belong to this run (refused otherwise); None when there is none."""
     if not (store.exists() or store.is_symlink()):
-        _sweep_half_made(store)
-        return None
+        return None  # (a half-laid-out store of a killed run was removed with the lock: `files.lock`)
     if store.is_symlink():
         raise ParameterError(f"{store} is a link: the map's store must be a folder of its own (move it there)")
     if not store.is_dir():
@@ -180,17 +179,8 @@ def _open_store(store: Path, key: str, resume: bool) -> dict | None:
     return record
 
 
-def _sweep_half_made(store: Path) -> None:
-    """Remove stores being laid out by processes that are gone (a kill during `_create`)."""
-    for tmp in store.parent.glob(f".{store.name}.*.part"):
-        pid = tmp.name[len(store.name) + 2:].split(".")[0]
-        if pid.isdigit() and not process_alive(int(pid)):
-            shutil.rmtree(tmp, ignore_errors=True)
-
-
 def _layout(store: Path) -> dict:
-    """Each array's zarr metadata (dtype, shape, chunks, fill value, dimensions) and the SHA-256 of the values of
-    the arrays not along the chunked axis (they are written once, when the store is laid out)."""
+    """Each array's zarr metadata: dtype, shape, chunks, fill value, dimensions."""
     import zarr
 
     group = zarr.open_group(str(store), mode="r", zarr_format=2)

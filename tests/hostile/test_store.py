@@ -230,3 +230,11 @@ def test_a_record_of_a_chunk_the_map_does_not_have_is_dropped(tmp_path):
     ds, calls = resume(out, said)
     assert calls == [[4.0], [5.0]] and any("'00007' is not of this map" in line for line in said)
     assert ds.attrs["n_points"] == 15 and ds.attrs["chunks"] == 5
+
+
+def test_a_store_half_laid_out_by_a_killed_run_is_removed(tmp_path):
+    half = tmp_path / ".map.nc.zarr.999999999.part"  # what a kill during the lay-out leaves (a pid that is gone)
+    (half / "mle").mkdir(parents=True)
+    ds = run_chunked(fake_run(), AXIS, VALUES, 3, 1, tmp_path / "map.nc", SETTINGS, notes=lambda s: None)
+    np.testing.assert_array_equal(ds["mle"].values, expected())
+    assert not half.exists()

@@ -35,10 +35,10 @@ import numpy as np
 import xarray as xr
 
 from jaxgear.models import Model, as_model
-from jaxgear.progress import Progress
 from jaxgear.models.base import check_distinct
 from jaxgear.params import ParameterError, check_integer
 from jaxgear.placement.memory import check_fits, check_work
+from jaxgear.progress import Progress
 from jaxgear.studies.sweep.dataset import sweep_dataset
 from jaxgear.studies.sweep.grid import make_grid
 from jaxgear.studies.sweep.modes import point, run_chains, run_independent
