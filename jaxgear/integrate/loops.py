@@ -20,6 +20,9 @@ Loops:
   `jax.checkpoint` per period): the engine of the objectives and their gradients.
 * `switched`: a hybrid system: one of several vector fields per step, chosen by a mode, and a
   jump map applied at each step's end (mode changes, state resets, bookkeeping): the shift.
+* `queued`: transient + record of a queue of independent points through L lanes of the
+  lane-major layout, each lane taking the queue's next point when its own is done
+  (continuous batching): no lane waits for a batch's longest member.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from jaxgear.integrate import running
 from jaxgear.integrate.running import Moments
 from jaxgear.integrate.step import Stepper
 
-__all__ = ["advance", "record", "Record", "moments", "switched"]
+__all__ = ["advance", "record", "Record", "moments", "switched", "Queued", "queued"]
 
 
 def _hold(go, new, old):
@@ -282,3 +285,171 @@ def switched(fields: Callable[[PyTree], Sequence[tuple[Callable, Any]]], carry: 
         return c, sample(c, (k + 1) * every * h)
 
     return jax.lax.scan(block, carry, jnp.arange(n_samples))
+
+
+class Queued(eqx.Module):
+    """What `queued` keeps of each of Q points, lanes last: `record(..., lanes=True)`'s fields with L -> Q."""
+
+    poincare: Float[Array, "P k Q"]
+    poincare_rate: Float[Array, "P k Q"]
+    moments: Moments  # fields (k, Q), finite (Q,)
+    log_stretch: Float[Array, "P Q"] | None
+
+
+def queued(f: Callable, select: Callable, count, n_points: int, n_lanes: int, n_periods: int, *, observe: Callable,
+           bound=jnp.inf, tangent: bool = False, project: Callable | None = None, norm: Callable | None = None,
+           solver_name: str = "rk4") -> Queued:
+    """`advance` then `record` of each of `count` queued points, run through `n_lanes` lanes of the lane-major layout.
+
+    `select(idx)` for lane point indices idx (L,) returns what the lanes need of those points,
+    lanes last: (args of `f` and `observe`, y0 (n, L), t0, period (L,), steps, transient (L,)
+    integer counts, rate factor (L,), start tangent (n, L) or None); `f(t, Y, args)` is the
+    lanes' vector field and `observe` theirs (`integrate.lanes.field`, `.observe`). Each lane
+    runs its point exactly as `advance` (t0 + c h, c = 0 ... transient * steps - 1) and `record`
+    (t_rec + p T + i h, t_rec = t0 + transient T) run it: the section and the first Hermite
+    node of each period observed at t_rec + p T, the moments over every step of the record,
+    the tangent (with `tangent`) renormalised at every period's end by `project(v, idx)` and
+    `norm(v, idx)`, which act on (n, L) and read the lanes' points from idx. When a lane's
+    point has its `n_periods` periods it is written to the result and the lane takes the next
+    point of the queue (continuous batching), so the loop runs until the last point is done,
+    its length the queue's total steps over L (not L times its longest point). The lanes step
+    without bookkeeping up to the next period's end of any lane (an inner loop over that many
+    steps); the section's bookkeeping (observing at the period's start, storing, renormalising,
+    writing a finished point, taking the next) runs then, once per such event, for the lanes
+    that are there. Points `count` ... `n_points` - 1 of the queue are never run (zeros).
+
+    A lane's numbers are its point's own steps, whatever the other lanes do; they equal
+    `advance` + `record` of the point to rounding (`tests/test_queue.py`). Stateless steps
+    (RK4). The transient's steps observe too (one evaluation of `observe` per step, discarded).
+    """
+    L, P, Q = n_lanes, n_periods, n_points
+    lanes = jnp.arange(L)
+    periods = jnp.arange(P)
+
+    def clip(q):
+        return jnp.clip(q, 0, Q - 1)
+
+    def load(carry, take, nxt):
+        """Lanes `take` get the queue's next points (in lane order), or none once it is empty."""
+        new_q = jnp.where(take, nxt + jnp.cumsum(take, dtype=nxt.dtype) - 1, carry["q"])
+        new_q = jnp.where(take & (new_q >= count), Q, new_q)
+        args, y0, t0, period, steps, transient, factor, v0 = select(clip(new_q))
+        h = period / steps
+        fresh = dict(args=args, y=y0, t0=t0, period=period, h=h, steps=steps, transient=transient, factor=factor,
+                     t_rec=t0 + transient * period, c=jnp.zeros_like(carry["c"]),
+                     v0=v0 if tangent else carry["v0"])
+        held = {k: carry[k] for k in fresh}
+        carry = dict(carry, **_hold(take, fresh, held))
+        return dict(carry, q=new_q), nxt + jnp.sum(take, dtype=nxt.dtype)
+
+    def position(carry):
+        """(at a period's start in the record (L,), that period's index p (L,))."""
+        steps = jnp.maximum(carry["steps"], 1)
+        j = carry["c"] - carry["transient"] * steps
+        return (carry["q"] < count) & (j >= 0) & (j % steps == 0), j // steps
+
+    def renormalise(carry, at, p):
+        v, logs = running.renormalise_lanes(carry["v"], lambda v: project(v, clip(carry["q"])) if project else v,
+                                            lambda v: norm(v, clip(carry["q"])) if norm else v)
+        end = at & (p >= 1)
+        hit = (periods[:, None] == p[None, :] - 1) & end[None, :]
+        return dict(carry, v=jnp.where(end, v, carry["v"]), logs=jnp.where(hit, logs[None, :], carry["logs"]))
+
+    def finish(carry, done):
+        stats, y = carry["stats"], carry["y"]
+        finite = carry["ok"] & jnp.all(jnp.isfinite(y), axis=0) & jnp.all(jnp.isfinite(stats[3]), axis=0)
+        m = running.finish(stats, n_periods * carry["steps"], finite)
+        idx = jnp.where(done, carry["q"], Q)  # Q: dropped
+        put = lambda out, value: out.at[..., idx].set(value, mode="drop")  # noqa: E731
+        out = carry["out"]
+        out = dict(poincare=put(out["poincare"], carry["pv"]), poincare_rate=put(out["poincare_rate"], carry["pr"]),
+                   logs=put(out["logs"], carry["logs"]),
+                   moments=jax.tree_util.tree_map(put, out["moments"], m))
+        return dict(carry, out=out)
+
+    def section(carry):
+        """Lanes at a period's start: observe there (section, first Hermite node); a record's start resets."""
+        at, p = position(carry)
+        t = carry["t_rec"] + p * carry["period"]
+        value, rate = observe(t, carry["y"], carry["args"])
+        first = at & (p == 0)
+        hit = (periods[:, None] == p[None, :]) & at[None, :]
+        empty = running.start(value)
+        stats = tuple(jnp.where(first, e, s) for e, s in zip(empty, carry["stats"]))
+        carry = dict(carry, stats=stats, ok=carry["ok"] | first,
+                     before=tuple(jnp.where(at, a, b) for a, b in zip((value, rate * carry["factor"]), carry["before"])),
+                     pv=jnp.where(hit[:, None, :], value[None], carry["pv"]),
+                     pr=jnp.where(hit[:, None, :], rate[None], carry["pr"]))
+        if tangent:
+            v0 = running.renormalise_lanes(carry["v0"], lambda v: project(v, clip(carry["q"])) if project else v,
+                                           lambda v: norm(v, clip(carry["q"])) if norm else v)[0]
+            carry = dict(carry, v=jnp.where(first, v0, carry["v"]))
+        return carry
+
+    def boundary(state):
+        carry, nxt = state
+        at, p = position(carry)
+        if tangent:
+            carry = renormalise(carry, at, p)
+        done = at & (p == P)
+        carry = finish(carry, done)
+        carry, nxt = load(carry, done, nxt)
+        return section(carry), nxt
+
+    def stride(carry):
+        """Steps until the first active lane reaches a period's start (its record's start in a transient)."""
+        steps = jnp.maximum(carry["steps"], 1)
+        j = carry["c"] - carry["transient"] * steps
+        left = jnp.where(j < 0, -j, steps - j % steps)
+        return jnp.min(jnp.where(carry["q"] < count, left, jnp.iinfo(left.dtype).max))
+
+    def run(state):
+        """Every lane steps to the next section of any lane (no bookkeeping in between), which is then kept."""
+        carry, nxt = state
+        active = carry["q"] < count
+        steps = jnp.maximum(carry["steps"], 1)
+        h, args, factor = carry["h"], carry["args"], carry["factor"]
+
+        def one(_, moving):
+            y, c, stats, before, ok, v = moving
+            j = c - carry["transient"] * steps
+            in_record = active & (j >= 0)
+            t = jnp.where(in_record, (carry["t_rec"] + (j // steps) * carry["period"]) + (j % steps) * h,
+                          carry["t0"] + c * h)
+            move = lambda z: Stepper(f, args, solver_name).map(t, z, h)  # noqa: E731
+            if tangent:
+                y1, lin = jax.linearize(move, y)
+                v = jnp.where(in_record, lin(v), v)
+            else:
+                y1 = move(y)
+            value, rate = observe(t + h, y1, args)
+            now = (value, rate * factor)
+            added = running.add_step(stats, before, now, h)
+            keep = lambda new, old: jnp.where(in_record, new, old)  # noqa: E731
+            ok = ok & (~in_record | jnp.all(jnp.abs(value) < bound, axis=0))
+            return (jnp.where(active, y1, y), c + active, tuple(map(keep, added, stats)), tuple(map(keep, now, before)),
+                    ok, v)
+
+        moving = (carry["y"], carry["c"], carry["stats"], carry["before"], carry["ok"], carry["v"])
+        y, c, stats, before, ok, v = jax.lax.fori_loop(0, stride(carry), one, moving)
+        return boundary((dict(carry, y=y, c=c, stats=stats, before=before, ok=ok, v=v), nxt))
+
+    # the lanes' first points give every carried array its shape; the section then starts those with no transient
+    args, y0, t0, period, steps, transient, factor, v0 = select(clip(lanes))
+    value, rate = observe(t0, y0, args)
+    k = value.shape[0]
+    zeros = lambda *shape: jnp.zeros(shape + (Q,))  # noqa: E731
+    index = jnp.zeros((), jnp.asarray(Q).dtype)
+    carry = dict(q=jnp.full((L,), Q, index.dtype), c=jnp.zeros((L,), jnp.asarray(steps).dtype), args=args, y=y0, t0=t0,
+                 period=period, h=period / steps, steps=steps, transient=transient, factor=factor, t_rec=t0,
+                 v0=v0 if tangent else jnp.zeros(0), v=v0 if tangent else jnp.zeros(0),
+                 stats=running.start(value), before=(value, rate), ok=jnp.ones((L,), bool),
+                 pv=jnp.zeros((P, k, L)), pr=jnp.zeros((P, k, L)), logs=jnp.zeros((P, L)),
+                 out=dict(poincare=zeros(P, k), poincare_rate=zeros(P, k), logs=zeros(P),
+                          moments=Moments(zeros(k), zeros(k), zeros(k), zeros(k), jnp.zeros((Q,), bool))))
+    carry, nxt = load(carry, jnp.ones((L,), bool), index)
+    state = (section(carry), nxt)
+    carry, _ = jax.lax.while_loop(lambda s: jnp.any(s[0]["q"] < count), run, state)
+    out = carry["out"]
+    return Queued(poincare=out["poincare"], poincare_rate=out["poincare_rate"], moments=out["moments"],
+                  log_stretch=out["logs"] if tangent else None)
