@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, PyTree
 
-__all__ = ["LaneForm", "Lanes", "pack", "columns", "field", "observe", "DEPENDENCE"]
+__all__ = ["LaneForm", "Lanes", "pack", "field", "observe", "DEPENDENCE"]
 
 # How a swept leaf enters a model's lane form (`Model.lane_dependence`):
 #   "forcing": only the constant c and the force's arrays theta (the matrices are shared);
@@ -112,14 +112,6 @@ def pack(forms: LaneForm, varying: tuple[str, ...] = ()) -> Lanes:
         force=forms.force,
         observe_fn=forms.observe,
     )
-
-
-def columns(lanes: Lanes, idx) -> Lanes:
-    """The batch of the lanes `idx` (L',) of `lanes`: the shared matrices as they are, every per-lane leaf's columns."""
-    pick = lambda a: a[..., idx]  # noqa: E731
-    return Lanes(copies=lanes.copies, gemm=lanes.gemm, weights=pick(lanes.weights), constant=pick(lanes.constant),
-                 injection=lanes.injection, forcing=jax.tree_util.tree_map(pick, lanes.forcing), force=lanes.force,
-                 observe_fn=lanes.observe_fn)
 
 
 def _linear_and_projection(Y, lanes: Lanes):

@@ -17,8 +17,7 @@ import numpy as np
 
 from jaxgear.placement import devices
 
-__all__ = ["LANE_COST", "VMAP_COST", "WIDE_LANES", "lane_cost", "layout", "layout_cost", "makespan", "plan", "Batches",
-           "as_queues", "queue_cost"]
+__all__ = ["LANE_COST", "VMAP_COST", "WIDE_LANES", "lane_cost", "layout", "layout_cost", "makespan", "plan", "Batches"]
 
 # Cost per point of a batch relative to one point alone, on XLA's CPU backend, for the
 # transmission (benchmarks/batch_width.py, one core): in the lane-major layout (`integrate.lanes`,
@@ -115,64 +114,15 @@ def layout_cost(B, wide, single, head, tail, costs: dict = LANE_COST):
 
 
 class Batches(eqx.Module):
-    """One width's batches, in device order (host arrays); or, with `lanes`, one queue per device."""
+    """One width's batches, in device order (host arrays)."""
 
     members: np.ndarray  # (batches, width) point indices, -1 for padding
     filled: np.ndarray  # the same with padding replaced by a real point (of the batch, else the cheapest)
     steps: np.ndarray  # (batches, width) steps per period of each lane (0 in a padding batch)
     transient: np.ndarray  # (batches, width) transient periods of each lane (0 in a padding batch)
-    lanes: int = eqx.field(static=True, default=0)  # > 0: each row is a device's queue, run through this many lanes
 
 
-# What a queue's bookkeeping adds to its lanes' steps (benchmarks: 3.5 % at 16 lanes), and the least gain that
-# makes a layout's batches a queue.
-QUEUE_OVERHEAD = 0.04
-QUEUE_GAIN = 0.05
-
-
-def queue_cost(width: int, members: np.ndarray, cost: np.ndarray, costs: dict = LANE_COST) -> float:
-    """Estimated time of a queue of points `members` through `width` lanes (each lane takes the next point when
-    its own is done): its total work spread over the lanes, or its longest point where that is longer."""
-    if members.size == 0:
-        return 0.0
-    work = cost[members]
-    return (1 + QUEUE_OVERHEAD) * width * lane_cost(width, costs) * max(work.max(), work.sum() / width)
-
-
-def as_queues(b: Batches, n_dev: int, steps, transient, head, tail, costs: dict = LANE_COST) -> Batches | None:
-    """The batches of each device as one queue of their points through the same lanes, where that is quicker.
-
-    A batch runs to its longest member, so a ragged batch's shorter lanes wait; in a queue a lane
-    takes the next point as soon as its own is done (`integrate.loops.queued`). The queue holds
-    the device's points longest first (the longest start first, so the lanes finish together),
-    padded to the longest queue of the devices. None where the estimated makespan does not drop by
-    `QUEUE_GAIN` (batches of equal counts do not gain).
-    """
-    width = b.members.shape[1]
-    per = b.members.shape[0] // n_dev
-    if width < WIDE_LANES or per == 0:
-        return None
-    cost = head + tail
-    rows, before, after = [], 0.0, 0.0
-    for d in range(n_dev):
-        block = b.members[d * per : (d + 1) * per]
-        batches = sum(_unit(width, row[row >= 0], head, tail, costs) for row in block if (row >= 0).any())
-        real = block[block >= 0]
-        real = real[np.argsort(-cost[real], kind="stable")]
-        before, after = max(before, batches), max(after, queue_cost(width, real, cost, costs))
-        rows.append(real)
-    if after > (1 - QUEUE_GAIN) * before:
-        return None
-    Q = max(r.size for r in rows)
-    members = np.stack([np.concatenate([r, np.full(Q - r.size, -1)]) for r in rows])
-    cheapest = int(np.argmin(cost))
-    fill = np.where(members[:, :1] >= 0, members[:, :1], cheapest)
-    filled = np.where(members < 0, fill, members)
-    return Batches(members, filled, steps[filled], transient[filled], lanes=width)
-
-
-def plan(steps, transient, n_record, batch_size, n_dev, costs: dict = LANE_COST, ragged: bool = False,
-         queue: bool = False):
+def plan(steps, transient, n_record, batch_size, n_dev, costs: dict = LANE_COST, ragged: bool = False):
     """Lay out independent points (loop bounds `steps`, `transient`) into batches dealt over `n_dev` devices.
 
     Returns (n_dev, [Batches]): one `Batches` per width used (wide, then single points), each
@@ -181,8 +131,6 @@ def plan(steps, transient, n_record, batch_size, n_dev, costs: dict = LANE_COST,
     done), so a point's numbers do not depend on the layout; without `ragged` only equal steps
     per period share a batch. A device with fewer batches of a width than another is padded
     with batches that set up the cheapest point and take no step (0 steps per period), discarded.
-    With `queue` (an engine with `integrate.loops.queued`), each device's wide batches become one
-    queue of their points through the same lanes where that is estimated quicker (`as_queues`).
     Wide batches run on every device at once: the programs hold no batched LAPACK call
     (`integrate.linalg`), which is what deadlocked XLA's CPU pool when two devices of one
     process ran them together.
@@ -207,8 +155,5 @@ def plan(steps, transient, n_record, batch_size, n_dev, costs: dict = LANE_COST,
         b_trans = np.where(pad[:, None], 0, transient[real])
         fill = batches.max(axis=1, keepdims=True)
         fill = np.where(fill < 0, order[-1], fill)
-        found = Batches(batches, np.where(batches < 0, fill, batches), b_steps, b_trans)
-        if queue and width > 1:
-            found = as_queues(found, n_dev, steps, transient, head, tail, costs) or found
-        out.append(found)
+        out.append(Batches(batches, np.where(batches < 0, fill, batches), b_steps, b_trans))
     return n_dev, out

@@ -27,7 +27,7 @@ from jaxgear.models import Model
 from jaxgear.placement import devices, layout
 from jaxgear.studies.sweep.grid import Grid, point_values
 
-__all__ = ["PointResult", "point", "lane_points", "queue_points", "lane_coefficients", "run_independent", "run_chains"]
+__all__ = ["PointResult", "point", "lane_points", "lane_coefficients", "run_independent", "run_chains"]
 
 
 class PointResult(eqx.Module):
@@ -120,47 +120,6 @@ def lane_points(model: Model, param, n_record, samples, coefficients, x, y_start
     return out, rec.final_state.T, rec.final_time * rate, rec.finite
 
 
-def queue_points(model: Model, param, n_record, coefficients, x, steps, n_transient, count, n_lanes: int, key=None,
-                 lyapunov=False) -> PointResult:
-    """Q independent points (leaves of x with a leading axis Q) run from their initial states through `n_lanes`
-    lanes that each take the queue's next point when theirs is done (`integrate.loops.queued`).
-
-    Every point is set up as `point` sets it up (vmapped over the queue), in the lane-major
-    layout; its numbers are those of `lane_points` on it alone, to rounding. The first `count`
-    points are run (the rest are padding, their results zeros). Returns `PointResult` with a
-    leading axis Q.
-    """
-    Q = steps.shape[0]
-    zero = _state_like(model)
-
-    def setup(x1, k1):
-        m, args, y0, t0, _ = _start(model, param, x1, zero, 0.0, True, k1)
-        v0 = m.tangent_start(args) if lyapunov else jnp.zeros(0)
-        factor = jnp.asarray(m.rate_factor(args), dtype=jnp.float64)
-        return args, model.lane_form(args, coefficients), y0, t0, m.period(args), v0, factor
-
-    args, forms, y0, t0, T, v0, factor = jax.vmap(setup)(x, key)
-    queue = integrate.lanes.pack(forms, coefficients)
-
-    def select(idx):
-        lanes = integrate.lanes.columns(queue, idx)
-        v = v0[idx].T if lyapunov else None
-        return lanes, y0[idx].T, t0[idx], T[idx], steps[idx], n_transient[idx], factor[idx], v
-
-    def per_lane(fn):
-        def apply(v, idx):
-            chosen = jax.tree_util.tree_map(lambda a: a[idx], args)
-            return jax.vmap(fn, in_axes=(1, 0), out_axes=1)(v, chosen)
-        return apply
-
-    rec = integrate.queued(integrate.lanes.field, select, count, Q, n_lanes, n_record, observe=integrate.lanes.observe,
-                           bound=model.bound, tangent=lyapunov, project=per_lane(model.tangent_project),
-                           norm=per_lane(model.tangent_norm))
-    first = lambda a: jnp.moveaxis(a, -1, 0)  # noqa: E731  points back to the leading axis
-    logs = first(rec.log_stretch) if lyapunov else jnp.zeros((Q, 0))
-    return PointResult(first(rec.poincare), first(rec.poincare_rate), jax.tree_util.tree_map(first, rec.moments), logs, T)
-
-
 # Chains are stepped side by side from this many lanes on: below it the lane engine's batch step costs more than
 # the chains' single-lane steps one after another (2 lanes: 3.2-4.9 us per lane-step against 1.7 alone; 8: 0.9-1.2)
 MERGED_CHAIN_LANES = 8
@@ -179,24 +138,20 @@ def _report(live, count, out):
 
 
 @eqx.filter_jit
-def _independent(model, param, n_record, samples, lyapunov, live, parts, queues):
+def _independent(model, param, n_record, samples, lyapunov, live, parts):
     """One device's share. parts: one (xs, steps, transient, keys, points) per batch width, xs leaves,
     steps and transient (batches, B), points (batches,) the real ones in each: lax.map over the
     batches. A batch of a model with a lane form runs in the lane engine (ragged: each member its own steps and transient; one point
     alone as L = 1, which is faster than its vector field); else vmapped, its members sharing
     their steps per period (the layout puts only equal counts together) and each taking its
-    own transient. `queues` (static, one per part): > 0 where the part's one row is the
-    device's queue, run through that many lanes (`queue_points`)."""
+    own transient."""
     zero = _state_like(model)
     coefficients = lane_coefficients(model, param)
 
-    def batch(item, lanes=0):
+    def batch(item):
         x, n, tr, key, count = item
         width = jax.tree_util.tree_leaves(x)[0].shape[0]
-        if lanes:
-            keys = None if key is None else jax.vmap(jax.random.wrap_key_data)(key)
-            out = queue_points(model, param, n_record, coefficients, x, n, tr, count, lanes, keys, lyapunov)
-        elif coefficients is not None:
+        if coefficients is not None:
             keys = None if key is None else jax.vmap(jax.random.wrap_key_data)(key)
             y_zero = jnp.zeros((width,) + zero.shape)
             if width == 1:
@@ -212,7 +167,7 @@ def _independent(model, param, n_record, samples, lyapunov, live, parts, queues)
         _report(live, count, out)
         return out
 
-    return tuple(jax.lax.map(lambda item, q=q: batch(item, q), part) for part, q in zip(parts, queues))
+    return tuple(jax.lax.map(batch, part) for part in parts)
 
 
 @eqx.filter_jit
@@ -282,8 +237,7 @@ def run_independent(model: Model, param, grid: Grid, n_record, samples, K, seed,
     steps, transient = grid.steps[iv, ir], grid.transient_fresh[iv, ir]
     lanes = lane_coefficients(model, param) is not None
     costs = layout.LANE_COST if lanes else layout.VMAP_COST
-    n_dev, plans = layout.plan(steps, transient, n_record, batch_size, devices.count_for(iv.size), costs, ragged=lanes,
-                               queue=lanes)
+    n_dev, plans = layout.plan(steps, transient, n_record, batch_size, devices.count_for(iv.size), costs, ragged=lanes)
     parts = []
     for b in plans:
         keys = None
@@ -296,8 +250,7 @@ def run_independent(model: Model, param, grid: Grid, n_record, samples, K, seed,
         parts.append((grid.leaves(iv[b.filled], ir[b.filled]), jnp.asarray(b.steps), jnp.asarray(b.transient), keys,
                       points))
     statics = (param, n_record, samples, lyapunov, bool(live))
-    queues = tuple(b.lanes for b in plans)
-    outs = devices.map_blocks(lambda m, ps: _independent(m, *statics, ps, queues), model, tuple(parts), n_dev=n_dev)
+    outs = devices.map_blocks(lambda m, ps: _independent(m, *statics, ps), model, tuple(parts), n_dev=n_dev)
     res = {}
     for b, out in zip(plans, outs):
         valid = b.members >= 0
