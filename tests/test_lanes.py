@@ -29,13 +29,14 @@ def _batch(model, names, values):
     return jax.vmap(one)(values)
 
 
-@pytest.mark.parametrize("params, swept", [
-    (jg.Params(), ("rpm", "bearing_stiffness")),
-    (RICH, ("rpm", "tyre_stiffness", "bearing_damping")),
-    (jg.Params(), ("rpm", "ste_amplitude", "mesh_stiffness_2")),
-    (READINGS, ("rpm", "ste_amplitude")),
+@pytest.mark.parametrize("params, swept, L", [
+    (jg.Params(), ("rpm", "bearing_stiffness"), L),
+    (RICH, ("rpm", "tyre_stiffness", "bearing_damping"), L),
+    (jg.Params(), ("rpm", "ste_amplitude", "mesh_stiffness_2"), L),
+    (READINGS, ("rpm", "ste_amplitude"), L),
+    (RICH, ("rpm", "bearing_stiffness"), 1),  # one lane: the injection as a sum of B's columns (lanes._inject)
 ])
-def test_lane_field_and_observables_equal_the_point_ones(params, swept):
+def test_lane_field_and_observables_equal_the_point_ones(params, swept, L):
     model = jg.TwoSpeed(params, gear=2)
     rng = np.random.default_rng(3)
     base = np.array([model.value(n) for n in swept])

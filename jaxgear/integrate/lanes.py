@@ -126,8 +126,21 @@ def _linear_and_projection(Y, lanes: Lanes):
 def field(t: Float[Array, " L"], Y: Float[Array, "n L"], lanes: Lanes) -> Float[Array, "n L"]:
     """dY/dt of the batch (diffrax's convention f(t, y, args)), one column per lane."""
     acc, z = _linear_and_projection(Y, lanes)
-    acc = acc + lanes.constant + lanes.injection @ lanes.force(t, z, lanes.forcing)
-    return jnp.concatenate([Y[jnp.asarray(lanes.copies)], acc], axis=0)
+    return jnp.concatenate([Y[jnp.asarray(lanes.copies)], acc + lanes.constant + _inject(lanes, z, t)], axis=0)
+
+
+def _inject(lanes: Lanes, z, t):
+    """B phi(t, z, theta). One lane (a continuation chain, a point alone) takes it as a sum of the few columns of
+    B: XLA fuses that into the stage (4 operations fewer per RK4 step, ~10 % of it) where a product is an op of
+    its own; from two lanes on XLA would copy the force into each row's sum (2x slower), so it stays a GEMM."""
+    phi = lanes.force(t, z, lanes.forcing)
+    if z.shape[-1] != 1:
+        return lanes.injection @ phi
+    B = lanes.injection
+    out = B[:, :1] * phi[:1]
+    for j in range(1, B.shape[1]):
+        out = out + B[:, j : j + 1] * phi[j : j + 1]
+    return out
 
 
 def observe(t, Y, lanes: Lanes):
