@@ -9,7 +9,7 @@ a batch's state is one (n, L) array and its vector field is written as
 (the kinematic rows copy state components, e.g. qdot; the dynamic rows are linear plus a
 nonlinear force of a few projections z = P y), so that each stage is one shared GEMM
 [A; P] Y of shape (r + p, n) x (n, L), an elementwise force phi on (p, L) arrays and a small
-GEMM B phi. A coefficient of the linear part that differs between the lanes (the support
+GEMM B phi (for one lane a sum of B's columns, which XLA fuses into the stage). A coefficient of the linear part that differs between the lanes (the support
 stiffness of a 2-D map) stays inside the GEMM by an affine split: A = A_0 + sum_k theta_k A_k
 with the A_k stacked under A_0, and theta_k (L,) weighting their rows of the product.
 

@@ -141,10 +141,10 @@ def _report(live, count, out):
 def _independent(model, param, n_record, samples, lyapunov, live, parts):
     """One device's share. parts: one (xs, steps, transient, keys, points) per batch width, xs leaves,
     steps and transient (batches, B), points (batches,) the real ones in each: lax.map over the
-    batches. A batch of a model with a lane form runs in the lane engine (ragged: each member its own steps and transient; one point
-    alone as L = 1, which is faster than its vector field); else vmapped, its members sharing
-    their steps per period (the layout puts only equal counts together) and each taking its
-    own transient."""
+    batches. A batch of a model with a lane form runs in the lane engine (ragged: each member its
+    own steps and transient; one point alone as L = 1, which is faster than its vector field);
+    else vmapped, its members sharing their steps per period (the layout puts only equal counts
+    together) and each taking its own transient."""
     zero = _state_like(model)
     coefficients = lane_coefficients(model, param)
 
