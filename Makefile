@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv run test bench figures validate docs clean
+.PHONY: venv run test test-quick bench figures validate docs clean
 
 venv: $(STAMP)
 
@@ -28,6 +28,7 @@ run: venv
 # table of targets and benchmarks/results/latest.json (about 20 minutes on 2 cores).
 bench: venv
 	$(BIN)/python -m pip install --quiet -r benchmarks/requirements.txt
+	$(BIN)/python benchmarks/flops.py --cpu
 	$(BIN)/python benchmarks/compare_bench.py
 	$(BIN)/python benchmarks/batch_width.py
 	$(BIN)/python benchmarks/simulate_cost.py
@@ -43,41 +44,22 @@ bench: venv
 figures: venv
 	$(BIN)/python benchmarks/figures_bench.py
 
-# The validation page (docs/validation.md): each figure's script runs if its result is missing
-# (about 20 minutes from nothing on 2 cores: the figure set 356 s in benchmarks/figures_bench.py, the orbits
-# about 6 minutes, the interpretation study about 5), then the page.
-RES := results/examples
-validate: venv $(RES)/fig07_09.nc $(RES)/fig11_13.nc $(RES)/fig15.nc $(RES)/fig16.nc $(RES)/fig17.nc $(RES)/responses.nc results/fig6_accelerations.nc $(RES)/orbits_pair.nc $(RES)/orbits_gear1.nc $(RES)/orbits_gear1_upper.nc $(RES)/orbits_gear1_fold_low.nc $(RES)/orbits_gear1_fold_high.nc $(RES)/orbits_gear2.nc $(RES)/orbits_gear2_entry.nc $(RES)/interpretation.nc
-	$(BIN)/python examples/validate.py
+# Every study behind the docs (examples/refresh.py's list: the paper's figures, the orbits, the interpretation
+# study, the README's and docs' other figures), rerun when its stamp does not match: a missing result, another
+# version, other settings, or changed code of any jaxgear module or script it ran (jaxgear.io.stamp); its figures
+# copied to docs/figures, then the validation page (docs/validation.md). From nothing, about 80 minutes on 2 cores;
+# the page's inputs alone (a clean clone, where docs/figures is current) about 45. `--list` says what is stale.
+validate: venv
+	$(BIN)/python examples/refresh.py
 
-# periodic orbits by continuation (docs/continuation.md): the gear pair, 1st and 2nd gear (about 6 minutes together)
-$(RES)/orbits_pair.nc: | venv
-	$(BIN)/python examples/paper_orbits.py pair
-
-$(RES)/orbits_gear1.nc $(RES)/orbits_gear1_upper.nc $(RES)/orbits_gear1_fold_low.nc $(RES)/orbits_gear1_fold_high.nc &: | venv
-	$(BIN)/python examples/paper_orbits.py gear1
-
-$(RES)/orbits_gear2.nc $(RES)/orbits_gear2_entry.nc &: | venv
-	$(BIN)/python examples/paper_orbits.py gear2
-
-# the interpretation study (every reading of the paper against three of its claims; about 5 minutes)
-$(RES)/interpretation.nc: | venv
-	$(BIN)/python examples/interpretation.py
-
-$(RES)/fig07_09.nc $(RES)/fig11_13.nc $(RES)/fig15.nc: | venv
-	$(BIN)/python examples/paper_bifurcation.py $(basename $(notdir $@))
-
-$(RES)/fig16.nc $(RES)/fig17.nc: | venv
-	$(BIN)/python examples/paper_lyapunov.py $(basename $(notdir $@))
-
-$(RES)/responses.nc: | venv
-	$(BIN)/python examples/paper_responses.py
-
-results/fig6_accelerations.nc: | venv
-	$(BIN)/jaxgear accelerations --out $@ --plot docs/figures/fig06_accelerations.png --overwrite
-
+# The whole suite (CI runs this); it ends with its 15 slowest tests and their compile share.
 test: venv
 	$(BIN)/python -m pytest -q
+
+# The edit-test loop: everything but the long end-to-end tests (marked slow: the docs build, the wheel,
+# multi-process runs, kills and resumes, the paper-scale physics checks).
+test-quick: venv
+	$(BIN)/python -m pytest -q -m "not slow"
 
 # the documentation site (mkdocs.yml) with the tutorial notebook executed -> site/
 docs: venv

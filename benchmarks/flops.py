@@ -60,13 +60,26 @@ def machine_peak(cores: int | None = None) -> dict:
     except (OSError, AttributeError):
         pass
     lanes = 8 if " avx512f" in flags else 4 if " avx2" in flags else 2
+    vector = {8: "AVX-512", 4: "AVX2"}.get(lanes, "SSE2/NEON")
     per_cycle = 2 * 2 * lanes
     ghz = (mhz or 0.0) / 1e3
-    return dict(cpu=model, cores=cores, ghz=ghz, float64_lanes=lanes, flops_per_cycle_per_core=per_cycle,
+    return dict(cpu=model, cores=cores, ghz=ghz, vector=vector, float64_lanes=lanes, flops_per_cycle_per_core=per_cycle,
                 peak_gflops=cores * ghz * per_cycle,
                 assumption="2 FMA units per core, nominal clock, widest vector extension")
 
 
+def cpu_line(peak: dict | None = None) -> str:
+    """The machine in one line, as every timing names it: model, cores, vector width, nominal clock."""
+    p = peak or machine_peak()
+    return (f"{p['cpu']}, {p['cores']} cores, {p['vector']} ({p['float64_lanes']} float64 lanes), "
+            f"{p['ghz']:.1f} GHz nominal")
+
+
 if __name__ == "__main__":
-    print(rk4_step_cost())
-    print(machine_peak())
+    import sys
+
+    if "--cpu" in sys.argv[1:]:  # `make bench` starts with this line: the machine its numbers belong to
+        print(f"make bench on: {cpu_line()}")
+    else:
+        print(rk4_step_cost())
+        print(machine_peak())

@@ -76,7 +76,8 @@ def targets(compare, fig11, cost, devices=None, width=None, figures=None):
 
 def markdown(compare, fig11, goals, meta):
     """The README's performance tables, from this run's figures."""
-    lines = ["| method (same work, one process) | points/s | RHS evaluations/s | GFLOP/s | % of peak | jaxgear is |",
+    lines = [f"Measured on {meta.get('cpu_line', meta.get('cpu'))}, {meta['date']}.", "",
+             "| method (same work, one process) | points/s | RHS evaluations/s | GFLOP/s | % of peak | jaxgear is |",
              "|---|---|---|---|---|---|"]
     for k, v in compare["rates"].items():
         lines.append(f"| {k} | {v['points_per_s']:.2f} | {v['rhs_per_s']:.3g} | {v['gflops']:.2f} | "
@@ -107,8 +108,13 @@ def main():
                         numba=numba.__version__)
     except ImportError:
         pass
+    from flops import cpu_line, machine_peak
+
+    peak = machine_peak()
     meta = dict(date=time.strftime("%Y-%m-%d %H:%M %Z"), machine=platform.machine(), system=platform.system(),
-                cpu=(compare or {}).get("peak", {}).get("cpu"), cores=os.cpu_count(), versions=versions)
+                cpu=peak["cpu"], cores=os.cpu_count(), vector=peak["vector"], float64_lanes=peak["float64_lanes"],
+                ghz_nominal=peak["ghz"], cpu_line=cpu_line(peak), versions=versions)
+    print(f"measured on: {meta['cpu_line']} ({meta['date']})")
     goals = targets(compare, fig11, cost, devices, width, figures)
     latest = dict(meta=meta, targets=goals, compare=compare, fig11=fig11, simulate_cost=cost, batch_width=width,
                   gradient=gradient, devices=devices, figures=figures)

@@ -146,8 +146,11 @@ def scaling_figure(ds: xr.Dataset, path: Path) -> None:
     ax.legend()
     ax.set_title("where the motion turns regular is set by E/s, not by E alone")
     FIG.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    from jaxgear.io.provenance import version
+    from jaxgear.plot import save_figure
+
+    save_figure(fig, path, ds, text=f"jaxgear {version()} · twospeed, gear 2 · chaotic fraction of "
+                                    f"{BAND2[0]:.0f}-{BAND2[1]:.0f} rpm over E/s")
 
 
 if __name__ == "__main__":

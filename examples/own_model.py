@@ -118,8 +118,11 @@ def _figure(sim, bif, ly, path):
     axes[2].set(xlabel="forcing amplitude B (-)", ylabel="PPV of x (-)",
                 title=f"mle at B = 7.5: {float(ly['mle']):.3f} per unit t")
     fig.suptitle("jaxgear with a model of your own: Ueda's oscillator x'' + k x' + x^3 = B cos t")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    from jaxgear.io.provenance import version
+    from jaxgear.plot import save_figure
+
+    save_figure(fig, path, text=f"jaxgear {version()} · Ueda's oscillator (examples/own_model.py) · simulate, "
+                                "bifurcation over B, lyapunov")
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ import jaxgear as jg
 jg.placement.configure()  # one XLA device per core, before JAX starts
 from jaxgear import bifurcation  # noqa: E402
 from jaxgear.io import write_netcdf  # noqa: E402
+from jaxgear.plot import save_figure  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 # figure -> (gear, observable index 0 = active stage / 1 = final drive, [(rpm, the paper's words)])
@@ -66,8 +67,7 @@ def main(root=ROOT):
                              x_min=float(X.min()), x_max=float(X.max())))
         f.suptitle(f"{fig}: gear {gear}, {name}", fontsize=9)
         (root / "docs" / "figures").mkdir(parents=True, exist_ok=True)
-        f.savefig(root / "docs" / "figures" / f"{fig}.png", dpi=100)
-        plt.close(f)
+        save_figure(f, root / "docs" / "figures" / f"{fig}.png", ds)
         print(fig, [(row["rpm"], row["regime"]) for row in rows if row["figure"] == fig])
     out = xr.Dataset({k: ("point", np.array([row[k] for row in rows])) for k in rows[0]})
     path = root / "results" / "examples" / "responses.nc"

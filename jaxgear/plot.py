@@ -31,7 +31,7 @@ import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 from matplotlib.layout_engine import ConstrainedLayoutEngine  # noqa: E402
 
-from jaxgear.io import provenance  # noqa: E402
+from jaxgear.io import provenance, stamp  # noqa: E402
 from jaxgear.io.files import write_atomic  # noqa: E402
 
 STYLE = "petroff10"  # matplotlib's colour-blind-safe 10-colour cycle (M. Petroff, 2021), active in every figure
@@ -42,7 +42,7 @@ SEQUENTIAL_CMAP = "cividis"  # one-signed fields (PPV)
 CAPTION_INCHES = 0.16  # the strip at the bottom of a figure kept for its caption
 _DIMENSIONLESS = {"1", "-", "—"}
 _UNIT_NAMES = {"rev/min": "rpm"}
-_NOT_PARAMETERS = {"Conventions", "history", "source", "jaxgear_version"}  # in the other metadata keys
+_NOT_PARAMETERS = {"Conventions", "history", "source", "jaxgear_version", "jaxgear_stamp"}  # in the other metadata keys
 
 
 def _styled(draw):
@@ -195,20 +195,23 @@ def figure_metadata(fmt: str, attrs: Mapping | None = None, title: str = "") -> 
     """matplotlib's `savefig(metadata=...)` for a format: the jaxgear version, the command line, the
     parameters (`parameter_text(attrs)`) and the caption, under the keys the format allows.
 
-    png: Software, Source (command), Description (parameters), Title; pdf: Creator, Keywords
-    (command), Subject (parameters), Title; svg: Creator, Source, Description, Title;
-    jpg: none (matplotlib writes no metadata to JPEG).
+    png: Software, Source (command), Description (parameters), Title, jaxgear_stamp; pdf: Creator,
+    Keywords (command, stamp), Subject (parameters), Title; svg: Creator, Source, Description,
+    Title, Identifier (stamp); jpg: none (matplotlib writes no metadata to JPEG). The stamp
+    (`jaxgear.io.stamp`, the drawing process's) is `stamp.encode`'s text, which `stamp.read` finds.
     """
     software = f"jaxgear {provenance.version()}"
     command = _ascii(provenance.command_line())
     params = _ascii(parameter_text(attrs or {}))
     title = _ascii(title)
+    mark = stamp.encode(stamp.make())
     if fmt == "png":
-        return {"Software": software, "Source": command, "Description": params, "Title": title}
+        return {"Software": software, "Source": command, "Description": params, "Title": title, "jaxgear_stamp": mark}
     if fmt == "pdf":
-        return {"Creator": software, "Keywords": f"{software}; command: {command}", "Subject": params, "Title": title}
+        return {"Creator": software, "Keywords": f"{software}; command: {command}; {mark}", "Subject": params,
+                "Title": title}
     if fmt == "svg":
-        return {"Creator": software, "Source": command, "Description": params, "Title": title}
+        return {"Creator": software, "Source": command, "Description": params, "Title": title, "Identifier": mark}
     return None
 
 
@@ -234,12 +237,13 @@ def _add_caption(fig, text: str) -> None:
     fig.text(0.995, strip * 0.2, text, ha="right", va="bottom", fontsize=6, color="0.3")
 
 
-def _save(fig, path: str | Path, source=None, *, text: str | None = None) -> Path:
+def save_figure(fig, path: str | Path, source=None, *, text: str | None = None) -> Path:
     """Save through `io.files.write_atomic` (the format from the file's suffix), then close the figure.
 
     `source`: the result drawn (a Dataset, its attributes, or a result object): its attributes
-    go into the file's metadata (`figure_metadata`) with the jaxgear version and the command
-    line; `text` (default `caption(source)`) is written at the bottom of the figure.
+    go into the file's metadata (`figure_metadata`) with the jaxgear version, the command
+    line and the stamp; `text` (default `caption(source)`) is written at the bottom of the figure.
+    Every figure of jaxgear and of its examples is saved here.
     """
     path = Path(path)
     fmt = path.suffix.lstrip(".").lower() or "png"
@@ -348,7 +352,7 @@ def simulation_figure(ds: xr.Dataset, path: str | Path, *, periods: int | None =
         f"   PPV {names[0]} = {float(ds['ppv_' + names[0]]):.3f}, RMS = {float(ds['rms_' + names[0]]):.3f}"
         + ("" if status == "ok" else f"   [{status.upper()}]")
     )
-    return _save(fig, path, ds)
+    return save_figure(fig, path, ds)
 
 
 @_styled
@@ -372,7 +376,7 @@ def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
                              cmap=SEQUENTIAL_CMAP)
         fig.colorbar(mesh, ax=ax, label=_var_label(ds, "ppv_" + names[0], f"PPV {names[0]}"))
         ax.set(xlabel=axis_label(ds, speed), ylabel=axis_label(ds, param), title=f"PPV of {names[0]} ({ds.attrs['sweep']})")
-        return _save(fig, path, ds)
+        return save_figure(fig, path, ds)
     axis = axes_2d[0] if axes_2d else (speed if speed in ds.dims else param)
     other = [d for d in (speed, param) if d and d in ds.dims and d != axis]
     sel = {d: 0 for d in other}
@@ -417,7 +421,7 @@ def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
     gear = f"gear {ds.attrs['gear']}, " if "gear" in ds.attrs else ""
     fig.suptitle(f"jaxgear {ds.attrs['model']}: {gear}{ds.attrs['sweep']} sweep over {axis}"
                  + (f" ({where})" if where else "") + f", {ds.attrs['n_points']} points in {ds.attrs['elapsed_s']:.0f} s")
-    return _save(fig, path, ds)
+    return save_figure(fig, path, ds)
 
 
 @_styled
@@ -472,7 +476,7 @@ def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | N
     axes[-1, 0].set(xlabel=axis_label(branch, param))
     axes[0, 0].set_title(f"{branch.attrs.get('model', '')}: period-{period} orbits by continuation "
                          f"({branch.attrs.get('stop_reason', '').split(':')[0]})", fontsize=9)  # the why is in attrs
-    return _save(fig, path, branch)
+    return save_figure(fig, path, branch)
 
 
 @_styled
@@ -519,7 +523,7 @@ def chaos_map_figure(ds: xr.Dataset, path: str | Path) -> Path:
     ax.set(xlabel=axis_label(ds, "rpm"), ylabel=axis_label(ds, param),
            title=f"jaxgear: maximal Lyapunov exponent, {gear}chaotic region outlined "
                  f"({ds.attrs['n_points']} points, {ds.attrs['elapsed_s']:.0f} s)")
-    return _save(fig, path, ds)
+    return save_figure(fig, path, ds)
 
 
 @_styled
@@ -537,7 +541,7 @@ def chaos_sensitivity_figure(frac: xr.Dataset, path: str | Path, *, band=None) -
     a2.legend(fontsize=8)
     if np.all(v > 0) and v.max() / v.min() > 20:
         a2.set_xscale("log")
-    return _save(fig, path, frac)
+    return save_figure(fig, path, frac)
 
 
 @_styled
@@ -562,7 +566,7 @@ def mle_curves_figure(ds: xr.Dataset, path: str | Path) -> Path:
     ax.set(xlabel=axis_label(ds, "rpm" if "rpm" in ds.dims else param),
            ylabel=_var_label(ds, "mle", "maximal Lyapunov exponent"),
            title=f"jaxgear: maximal Lyapunov exponent ({ds.attrs['n_points']} points, {ds.attrs['elapsed_s']:.0f} s)")
-    return _save(fig, path, ds)
+    return save_figure(fig, path, ds)
 
 
 def _objective_unit(res) -> str | None:
@@ -603,7 +607,7 @@ def optimisation_figure(res, path: str | Path, *, grid=None) -> Path:
     a2.plot(np.arange(1, len(J) + 1), np.minimum.accumulate(J), "o-")
     a2.set(xlabel=label("evaluation", "count"), ylabel=label(f"best {res.objective} so far", unit), title="convergence")
     gear = f", gear {res.gear}" if res.gear is not None else ""
-    return _save(fig, path, res, text=f"jaxgear {provenance.version()} · {res.model}{gear} · optimise {', '.join(res.parameters)} "
+    return save_figure(fig, path, res, text=f"jaxgear {provenance.version()} · {res.model}{gear} · optimise {', '.join(res.parameters)} "
                                       f"for {res.objective} · {res.evaluations} evaluations")
 
 
@@ -648,7 +652,7 @@ def shift_figure(ds: xr.Dataset, path: str | Path) -> Path:
            title=f"peak after the lock {a['peak_lock_force_stage'] / 1e3:.1f} / {a['peak_lock_force_final'] / 1e3:.1f} kN, "
                  f"steady {a['steady_mesh_force_stage'] / 1e3:.1f} / {a['steady_mesh_force_final'] / 1e3:.1f} kN")
     ax.legend(fontsize=7)
-    return _save(fig, path, ds, text=f"jaxgear {provenance.version()} · twospeed shift {a['gear_from']} -> {a['gear_to']} "
+    return save_figure(fig, path, ds, text=f"jaxgear {provenance.version()} · twospeed shift {a['gear_from']} -> {a['gear_to']} "
                                      f"at {a['rpm']:g} rpm")
 
 
@@ -669,5 +673,5 @@ def accelerations_figure(ds: xr.Dataset, path: str | Path) -> Path:
     axes[0].legend(fontsize=7, ncol=2)
     fig.suptitle("jaxgear: shaft vibration accelerations (paper Fig. 6 quantity; grey lines: the paper's peak 1750 and dips 750/1500/2500 rpm)",
                  fontsize=9)
-    return _save(fig, path, ds, text=f"jaxgear {provenance.version()} · twospeed, gears {', '.join(str(g) for g in ds['gear'].values)} · "
+    return save_figure(fig, path, ds, text=f"jaxgear {provenance.version()} · twospeed, gears {', '.join(str(g) for g in ds['gear'].values)} · "
                                      + _range(ds, "rpm"))

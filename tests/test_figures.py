@@ -60,9 +60,9 @@ def bifurcation_over_param(n=7) -> xr.Dataset:
 
 @pytest.fixture
 def drawn(monkeypatch):
-    """The figures `_save` receives, kept open for inspection (files still written)."""
+    """The figures `save_figure` receives, kept open for inspection (files still written)."""
     figures = []
-    save = plot._save
+    save = plot.save_figure
 
     def keep(fig, path, *args, **kwargs):
         figures.append(fig)
@@ -71,9 +71,9 @@ def drawn(monkeypatch):
             return save(fig, path, *args, **kwargs)
         finally:
             monkeypatch.undo()
-            monkeypatch.setattr(plot, "_save", keep)
+            monkeypatch.setattr(plot, "save_figure", keep)
 
-    monkeypatch.setattr(plot, "_save", keep)
+    monkeypatch.setattr(plot, "save_figure", keep)
     yield figures
     for fig in figures:
         plot.plt.close(fig)
