@@ -3,6 +3,8 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# test processes side by side (pytest-xdist), each with one XLA device: one per core of this 2-core machine
+TEST_WORKERS ?= 2
 
 .PHONY: venv run test test-quick bench figures validate docs clean
 
@@ -54,12 +56,12 @@ validate: venv
 
 # The whole suite (CI runs this); it ends with its 15 slowest tests and their compile share.
 test: venv
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist worksteal
 
 # The edit-test loop: everything but the long end-to-end tests (marked slow: the docs build, the wheel,
 # multi-process runs, kills and resumes, the paper-scale physics checks).
 test-quick: venv
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist worksteal -m "not slow"
 
 # the documentation site (mkdocs.yml) with the tutorial notebook executed -> site/
 docs: venv

@@ -1,12 +1,22 @@
-"""The suite's set-up: float64 and one device per core as users have them, JAX's compilation cache for the
-run where this host can read it back, and where the time went (compile against the rest) at the end."""
+"""The suite's set-up: float64; one XLA device per test process (tests marked `devices(n)` run in a child
+process of n devices); JAX's compilation cache for the run where this host can read it back; and where the
+time went (compile against the rest) at the end.
+
+Why one device: jaxgear runs a sweep's block on each device from its own thread, and each device
+compiles its own copy of the program (`placement.devices.map_blocks`): in a suite that is mostly
+compiling, two devices cost about 3.5x the CPU of one for the same test (a reverse-mode gradient:
+19.1 s wall against 10.7 s on 2 cores). `make test` instead runs two test processes side by side
+(pytest-xdist). The multi-device paths keep their tests: the `jaxgear` commands the tests start
+run with the command's default (one device per core), test_distributed compares sharded with
+unsharded and two processes with one, and the tests marked `devices(2)` run on two devices.
+"""
 
 import json
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import pytest
@@ -14,8 +24,8 @@ import pytest
 import jaxgear  # (switches on float64 before any test builds an array)
 from jaxgear.placement import memory
 
-# one XLA device per core, as the command line has: sweeps in the tests run sharded, as users' do
-jaxgear.placement.configure()
+DEVICES = int(os.environ.get("JAXGEAR_TEST_DEVICES", "1"))
+jaxgear.placement.configure(DEVICES)
 
 # benchmarks/reference.py (the scipy DOP853 reference) is shared with the step study.
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -79,6 +89,8 @@ def _cache_reads_back(directory: str) -> bool:
 def _start_cache() -> None:
     if os.environ.get("JAXGEAR_TEST_CACHE", "1") == "0":
         return
+    if os.environ.get("JAXGEAR_TEST_CHILD"):  # a devices(n) child: its parent's cache (from the environment)
+        return
     directory = tempfile.mkdtemp(prefix="jaxgear-tests-xla-cache-")
     jax.config.update("jax_compilation_cache_dir", directory)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
@@ -110,41 +122,97 @@ def _code_mappings_stay_below_the_kernel_limit():
     memory.release_compiled_code()
 
 
+# --- tests that need several devices -------------------------------------------------------------------
+def pytest_pyfunc_call(pyfuncitem):
+    """A test marked devices(n) in a process of another count runs whole in a child pytest of n devices."""
+    mark = pyfuncitem.get_closest_marker("devices")
+    if mark is None or len(jax.devices()) == mark.args[0]:
+        return None
+    env = dict(os.environ, JAXGEAR_TEST_DEVICES=str(mark.args[0]), JAXGEAR_TEST_CHILD="1")
+    env.pop("PYTEST_XDIST_WORKER", None)
+    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist",
+                           "-o", "addopts=", pyfuncitem.nodeid], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=1800)
+    if done.returncode != 0:
+        pytest.fail(f"on {mark.args[0]} devices (child pytest, exit {done.returncode}):\n{done.stdout[-6000:]}"
+                    f"{done.stderr[-2000:]}", pytrace=False)
+    return True
+
+
 # --- where the time went ----------------------------------------------------------------------------------
-_TIMES: dict[str, tuple[float, float]] = {}  # nodeid -> (wall s of setup + call + teardown, XLA compile s)
+# Each test process records the XLA compile seconds of each phase (setup, call, teardown) in the phase's
+# report; the process that prints (the xdist controller, or the only one) adds them up per test.
+_TIMES: dict[str, list[float]] = {}  # nodeid -> [wall s of setup + call + teardown, XLA compile s]
+_STATS = os.environ.setdefault("JAXGEAR_TEST_STATS", tempfile.mkdtemp(prefix="jaxgear-tests-stats-"))
 
 
 @pytest.hookimpl(hookwrapper=True)
-def pytest_runtest_protocol(item, nextitem):
-    started, compiled = time.perf_counter(), _CACHE["compile_s"]
+def pytest_runtest_makereport(item, call):
+    key = f"compile_s:{call.when}"
+    start = item.stash.get(_PHASE_START, 0.0)
+    item.user_properties.append((key, _CACHE["compile_s"] - start))
     yield
-    _TIMES[item.nodeid] = (time.perf_counter() - started, _CACHE["compile_s"] - compiled)
+
+
+_PHASE_START = pytest.StashKey[float]()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    _CACHE["ran_tests"] = True
+    item.stash[_PHASE_START] = _CACHE["compile_s"]
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_call(item):
+    item.stash[_PHASE_START] = _CACHE["compile_s"]
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_teardown(item, nextitem):
+    item.stash[_PHASE_START] = _CACHE["compile_s"]
+
+
+def pytest_runtest_logreport(report):
+    row = _TIMES.setdefault(report.nodeid, [0.0, 0.0])
+    row[0] += report.duration
+    row[1] += sum(v for k, v in report.user_properties if k == f"compile_s:{report.when}")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Each test process leaves what the compilation cache gave it, for the summary."""
+    name = os.environ.get("PYTEST_XDIST_WORKER", "main")
+    if _CACHE.get("ran_tests") and not os.environ.get("JAXGEAR_TEST_CHILD"):
+        Path(_STATS, f"{name}.json").write_text(json.dumps({k: v for k, v in _CACHE.items()}))
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
-    """The 15 slowest tests with their share of XLA compiling (this process's; a test's subprocesses
-    compile in their own), the whole suite's, and what the compilation cache gave; also written to
-    results/test-timings.json for comparing runs."""
+    """The 15 slowest tests with their XLA compile seconds (in the test processes; the `jaxgear` commands a
+    test starts compile in their own), the whole suite's, and what the compilation cache gave; also written
+    to results/test-timings.json for comparing runs."""
     if not _TIMES:
         return
     write = terminalreporter.write_line
     total = sum(t for t, _ in _TIMES.values())
     compiled = sum(c for _, c in _TIMES.values())
     write("")
-    write(f"15 slowest tests (wall s incl. fixtures set up for them | XLA compile s in this process); "
-          f"all {len(_TIMES)}: {total:.0f} s, of it {compiled:.0f} s compiling")
+    write(f"15 slowest tests (wall s, set-up of the fixtures they needed first included | XLA compile s); all "
+          f"{len(_TIMES)}: {total:.0f} s of test time, of it {compiled:.0f} s compiling")
     for nodeid, (t, c) in sorted(_TIMES.items(), key=lambda kv: -kv[1][0])[:15]:
         write(f"{t:8.1f} s {c:7.1f} s  {nodeid}")
-    if _CACHE["dir"]:
-        write(f"compilation cache ({_CACHE['dir']}): {_CACHE['hits']} hits of {_CACHE['requests']} compiles in this "
-              f"process, {_CACHE['saved_s']:.0f} s of compiling saved (the jaxgear subprocesses used it too)")
+    caches = [json.loads(f.read_text()) for f in sorted(Path(_STATS).glob("*.json"))]
+    used = [c for c in caches if c.get("dir")]
+    if used:
+        write(f"compilation cache: {sum(c['hits'] for c in used)} hits of {sum(c['requests'] for c in used)} "
+              f"compiles in {len(used)} test process(es), {sum(c['saved_s'] for c in used):.0f} s of compiling saved "
+              "(the jaxgear commands the tests start read it too)")
     else:
         write("compilation cache: off (this host does not read its entries back, or JAXGEAR_TEST_CACHE=0)")
     out = ROOT / "results" / "test-timings.json"
     try:
         out.parent.mkdir(exist_ok=True)
         out.write_text(json.dumps({"tests": {k: {"wall_s": t, "compile_s": c} for k, (t, c) in _TIMES.items()},
-                                   "cache": {k: v for k, v in _CACHE.items()}}, indent=1) + "\n")
+                                   "cache": used}, indent=1) + "\n")
     except OSError:
         pass
 
@@ -152,3 +220,5 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
 def pytest_unconfigure(config):
     if _CACHE["dir"]:
         shutil.rmtree(_CACHE["dir"], ignore_errors=True)
+    if not os.environ.get("PYTEST_XDIST_WORKER") and not os.environ.get("JAXGEAR_TEST_CHILD"):
+        shutil.rmtree(_STATS, ignore_errors=True)

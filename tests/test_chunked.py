@@ -8,6 +8,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 import xarray as xr
 
 from jaxgear.cli import main
@@ -29,6 +30,7 @@ def _load(path):
         return ds.load()
 
 
+@pytest.mark.slow
 def test_killed_and_resumed_map_equals_an_uninterrupted_one(tmp_path, capsys):
     killed = tmp_path / "killed.nc"
     store = tmp_path / "killed.nc.zarr"

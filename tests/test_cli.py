@@ -12,6 +12,7 @@ from jaxgear.cli import main
 SHORT = ["--transient-periods", "20", "--periods", "34", "--steps", "256"]
 
 
+@pytest.mark.slow
 def test_simulate_writes_dataset_and_figure(tmp_path, capsys):
     out, fig = tmp_path / "run.nc", tmp_path / "run.png"
     code = main(["simulate", "--gear", "2", "--rpm", "4246", *SHORT, "--set", "bearing_stiffness=5e7",
@@ -78,6 +79,7 @@ def test_params_lists_every_field_with_units(capsys, tmp_path):
     assert (tmp_path / "p.toml").exists()
 
 
+@pytest.mark.slow
 def test_diverged_run_is_kept_and_flagged(tmp_path):
     out = tmp_path / "div.nc"
     proc = subprocess.run(
@@ -90,6 +92,7 @@ def test_diverged_run_is_kept_and_flagged(tmp_path):
     assert ds.attrs["status"] == "diverged" and int(ds["status"]) == 1 and np.isnan(float(ds["ppv_Xm2"]))
 
 
+@pytest.mark.slow
 def test_bifurcation_command_writes_dataset_and_figure(tmp_path, capsys):
     out, fig = tmp_path / "bif.nc", tmp_path / "bif.png"
     code = main(["bifurcation", "--gear", "2", "--rpm", "3000:3600:3", "--sweep", "both", "--transient-periods", "40",
@@ -149,6 +152,7 @@ def test_bifurcation_mistakes_give_one_line(args, message, capsys, tmp_path, mon
     assert message in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_lyapunov_and_map_commands(tmp_path):
     out, fig = tmp_path / "mle.nc", tmp_path / "mle.png"
     assert main(["lyapunov", "--gear", "2", "--rpm", "3000:8000:2", "--transient-periods", "100", "--periods", "100",

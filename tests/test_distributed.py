@@ -65,6 +65,7 @@ def _single(args, out, devices):
 
 
 @pytest.mark.parametrize("args", [SWEEP, INDEPENDENT, MAP], ids=["continuation", "independent", "chunked-map"])
+@pytest.mark.slow
 def test_two_processes_equal_one_process(tmp_path, args):
     """2 processes x 1 device compute exactly what 1 process x 2 devices does (the same layout)."""
     two = _distributed(args, tmp_path / "two.nc")
@@ -76,6 +77,7 @@ def test_two_processes_equal_one_process(tmp_path, args):
 
 
 @pytest.mark.parametrize("args", [SWEEP, INDEPENDENT], ids=["continuation", "independent"])
+@pytest.mark.slow
 def test_sharded_equals_unsharded(tmp_path, args):
     """2 devices against 1: other batch layouts, the same numbers to 1e-12 where the motion is regular."""
     two = _single(args, tmp_path / "two.nc", 2)
@@ -90,6 +92,7 @@ def test_sharded_equals_unsharded(tmp_path, args):
         assert np.nanmax(np.abs(a[mask] - b[mask])) <= 1e-12 * scale, name
 
 
+@pytest.mark.slow
 def test_placement_mistakes_are_one_line_errors():
     for args, word in ((["--devices", "0", "params"], "--devices"),
                        (["--coordinator", "localhost:1", "params"], "go together"),
@@ -99,6 +102,7 @@ def test_placement_mistakes_are_one_line_errors():
         assert proc.returncode == 2 and word in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
 
 
+@pytest.mark.slow
 def test_gradient_band_across_two_processes_equals_one_process(tmp_path):
     two = _distributed(SENSITIVITY, tmp_path / "two.json")
     one = _single(SENSITIVITY, tmp_path / "one.json", 2)
@@ -119,6 +123,7 @@ print(a.attrs["n_points"], b.attrs["n_points"])
 """
 
 
+@pytest.mark.slow
 def test_wide_batches_on_two_devices_finish():
     """A 2-D map over bearing stiffness in 32-lane batches, independent and as continuation lanes, on 2 devices.
 

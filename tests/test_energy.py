@@ -29,6 +29,7 @@ def energy_series(p, gear, rpm, y0, periods, steps, **kw):
 
 
 @pytest.mark.parametrize("gear", [1, 2])
+@pytest.mark.slow
 def test_undamped_energy_is_conserved_without_impacts(gear):
     p = jg.Params(**UNDAMPED)
     m = twospeed.assemble(p, gear, 5000.0)

@@ -71,6 +71,7 @@ ACC_FIVE = ("bearing_stiffness", "mesh_damping_ratio", "mesh_stiffness_2", "ste_
 
 @pytest.mark.parametrize("name, names", [("rms_Xm2", FIVE), ("ppv_Xm2", FIVE), ("rms_ac_Xm0", FIVE),
                                          ("rms_acc_y_p", ACC_FIVE), ("rms_acc", ACC_FIVE)])
+@pytest.mark.slow
 def test_gradient_matches_central_differences(name, names):
     p = Params()
     band = objectives.make_band(TwoSpeed(p, 2), [RPM], **SHORT)
@@ -83,6 +84,7 @@ def test_gradient_matches_central_differences(name, names):
         assert err < 1e-4, (name, n, g[n][0], fd[n])
 
 
+@pytest.mark.slow
 def test_forward_equals_reverse():
     p = TwoSpeed(Params(), 2)
     band = objectives.make_band(p, [RPM, 3400.0], **SHORT)
@@ -112,6 +114,7 @@ def _backward_temp_bytes(periods, checkpoint):
     return mem.temp_size_in_bytes
 
 
+@pytest.mark.slow
 def test_reverse_memory_does_not_grow_with_the_record():
     """Per-period checkpoints: the backward pass stores one carry per period, not every step's residuals."""
     short, long = _backward_temp_bytes(64, True), _backward_temp_bytes(512, True)
@@ -120,6 +123,7 @@ def test_reverse_memory_does_not_grow_with_the_record():
     assert _backward_temp_bytes(512, False) > 4 * long
 
 
+@pytest.mark.slow
 def test_sensitivity_table_and_log_sensitivity():
     res = sensitivity(rpm=RPM, parameters=list(FIVE), check=False, mode="reverse", **SHORT)
     assert res.trusted and res.method == "reverse"
@@ -134,6 +138,7 @@ def test_sensitivity_table_and_log_sensitivity():
     assert other.method == "forward" and other.parameters["mesh_stiffness_1"]["gradient"] == 0.0
 
 
+@pytest.mark.slow
 def test_chaos_withholds_the_tangent_gradient():
     res = sensitivity(rpm=8000.0, parameters=["backlash"])  # chaotic in 2nd gear, MLE ~3400 1/s
     assert res.regimes == ["chaotic"] and res.mle[0] > 1000
@@ -141,6 +146,7 @@ def test_chaos_withholds_the_tangent_gradient():
     assert "chaotic at 8000 rpm" in res.warnings[0] and "ensemble" in res.warnings[0]
 
 
+@pytest.mark.slow
 def test_unchecked_chaotic_gradient_is_flagged_not_returned_as_a_number():
     """Without the check, the tangent through chaos blows up; the result says so instead of printing it."""
     res = sensitivity(rpm=8000.0, parameters=["backlash"], check=False, transient=1000, periods=68)
@@ -148,6 +154,7 @@ def test_unchecked_chaotic_gradient_is_flagged_not_returned_as_a_number():
     assert (not res.trusted and g["gradient"] is None) or abs(g["log_sensitivity"]) > 1e3
 
 
+@pytest.mark.slow
 def test_ensemble_slope_agrees_with_the_tangent_at_a_regular_point():
     names = ["backlash", "motor_torque"]
     tan = sensitivity(rpm=RPM, parameters=names, check=False, transient=430, periods=34)
@@ -160,6 +167,7 @@ def test_ensemble_slope_agrees_with_the_tangent_at_a_regular_point():
     assert ens.value == pytest.approx(tan.value, rel=1e-4)
 
 
+@pytest.mark.slow
 def test_optimise_reaches_the_grid_minimum_in_fewer_evaluations():
     p = Params()
     band = objectives.make_band(TwoSpeed(p, 2), [RPM], **SHORT)
@@ -184,6 +192,7 @@ def test_optimise_refuses_bad_bounds():
         parse_bounds("1e6", "bearing_stiffness")
 
 
+@pytest.mark.slow
 def test_cli_sensitivity_json_matches_simulate(tmp_path, capsys):
     out = tmp_path / "sens.json"
     code = main(["sensitivity", "--rpm", "3000", "--params", "backlash,bearing_stiffness", "--no-check",
@@ -217,6 +226,7 @@ def test_log_sensitivity_of_zero_parameter_is_zero_not_nan():
     assert row["value"] == 0.0 and row["log_sensitivity"] == 0.0 and math.isfinite(row["gradient"])
 
 
+@pytest.mark.slow
 def test_objective_is_what_bifurcation_reports():
     from jaxgear.studies.sweep import bifurcation
 
@@ -228,6 +238,7 @@ def test_objective_is_what_bifurcation_reports():
         np.testing.assert_allclose(v, ds[name].values, rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_cli_optimise_writes_history_and_figure(tmp_path, capsys):
     out = tmp_path / "opt.json"
     code = main(["optimise", "--rpm", "3000", "--bounds", "1e7:1e9", "--objective", "rms_acc_y_p", "--starts", "3",

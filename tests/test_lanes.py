@@ -36,6 +36,7 @@ def _batch(model, names, values):
     (READINGS, ("rpm", "ste_amplitude"), L),
     (RICH, ("rpm", "bearing_stiffness"), 1),  # one lane: the injection as a sum of B's columns (lanes._inject)
 ])
+@pytest.mark.slow
 def test_lane_field_and_observables_equal_the_point_ones(params, swept, L):
     model = jg.TwoSpeed(params, gear=2)
     rng = np.random.default_rng(3)
@@ -88,6 +89,7 @@ def test_lane_dependence_declarations_hold_for_every_parameter(gear):
     assert kinds["bearing_stiffness"] == "affine" and kinds["pinion_radius_2"] == "general"
 
 
+@pytest.mark.slow
 def test_lane_batch_equals_vmapped_points_with_tangents_and_restarts():
     model = jg.TwoSpeed(gear=2)
     param = "bearing_stiffness"
@@ -117,6 +119,8 @@ def test_lane_batch_equals_vmapped_points_with_tangents_and_restarts():
     np.testing.assert_array_equal(r1.period, r2.period)
 
 
+@pytest.mark.devices(2)
+@pytest.mark.slow
 def test_a_lane_major_sweep_equals_simulate():
     rpm = np.linspace(17000.0, 17310.0, 32)  # periodic; one step count: a 16-lane batch on each of 2 devices
     ds = jg.bifurcation(gear=2, rpm=rpm, transient=150, periods=68)
@@ -127,6 +131,7 @@ def test_a_lane_major_sweep_equals_simulate():
         np.testing.assert_allclose(float(ds["rms_Xm0"][i]), float(sim.rms[1]), rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_a_ragged_batch_gives_each_lane_its_own_steps():
     """Lanes with their own steps per period and transients (one with none: a padding lane) equal each lane alone."""
     model = jg.TwoSpeed(gear=2)
@@ -151,6 +156,8 @@ def test_a_ragged_batch_gives_each_lane_its_own_steps():
         np.testing.assert_allclose(y_end[i], y_alone[0], rtol=0, atol=1e-11 * float(jnp.abs(y_alone).max()))
 
 
+@pytest.mark.devices(2)
+@pytest.mark.slow
 def test_a_point_does_not_depend_on_its_batch():
     """Mixed step counts and transients laid out in ragged batches on 2 devices equal the points one at a time."""
     from jaxgear.placement import layout

@@ -103,6 +103,7 @@ def test_two_trajectory_method_agrees_with_tangent_propagation(rpm, chaotic):
         assert jvp < 0 and abs(two - jvp) < 2.0  # 1/s, regular: both the slowest decay rate
 
 
+@pytest.mark.slow
 def test_spectrum_sum_is_the_constant_divergence_of_the_gearbox():
     """With ungated linear damping the divergence is -sum_k C_kk / M_k (C with the mesh dampers)."""
     m, y0, kw = gearbox_point(5000.0, transient=20, periods=20)
@@ -119,6 +120,7 @@ def test_spectrum_sum_is_the_constant_divergence_of_the_gearbox():
     np.testing.assert_allclose(float(jnp.sum(res.exponents)), divergence, rtol=1e-4)
 
 
+@pytest.mark.slow
 def test_exponent_is_unchanged_as_the_smooth_dead_zone_closes():
     # 2nd gear at 17000 rpm: periodic with contact loss in every shaft period, so the tangent
     # crosses the kinks |x| = s hundreds of times over the record
@@ -135,6 +137,7 @@ def test_exponent_is_unchanged_as_the_smooth_dead_zone_closes():
     assert max(gaps[1e-2], gaps[1e-3], gaps[1e-4]) < 5e-4
 
 
+@pytest.mark.slow
 def test_derivative_of_the_exponent_through_tangent_propagation():
     # linear branch of the pair: mle = -zeta exactly, so d mle / d zeta = -1
     p = gear_pair.GearPairParams(damping_ratio=0.05, mean_force=0.1, force_amplitude=0.02, frequency=0.6)

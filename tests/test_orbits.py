@@ -95,6 +95,7 @@ def test_the_branch_grazes_where_the_linear_amplitude_reaches_the_load_and_folds
     assert folds[0] <= jump_down <= folds[0] + step, (jump_down, folds)
 
 
+@pytest.mark.slow
 def test_a_period_doubling_switches_onto_the_period_two_branch_born_there():
     """The pair with F_a = 0.2 and a smooth dead zone: its period-1 orbit doubles near W = 1.8; the period-2 orbits
     found from there obey the flip normal form, and the branch they start is the brute-force attractor."""
@@ -169,6 +170,7 @@ def test_the_continuation_command(tmp_path):
     assert not none.exists()
 
 
+@pytest.mark.slow
 def test_a_twenty_dof_orbit_is_the_attractor_of_the_sweep_with_the_monodromy_of_the_flow():
     """2nd gear at 17000 rpm (periodic): the orbit of one intermediate-shaft revolution (z_g2 mesh periods, the
     forcing's common period) by shooting from a transient. Its section samples are the sweep's Poincare samples;
@@ -210,6 +212,7 @@ def test_a_twenty_dof_orbit_is_the_attractor_of_the_sweep_with_the_monodromy_of_
     assert float(ds["mle"].values.ravel()[0]) < floquet + 15.0  # finite-time scatter of the exponent: ~10 1/s
 
 
+@pytest.mark.slow
 def test_the_continuation_command_on_the_transmission_and_its_refusals(tmp_path, capsys):
     from jaxgear.cli import main
 

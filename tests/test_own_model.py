@@ -31,6 +31,7 @@ def run(example, tmp_path_factory):
     return example.main(quick=True, out=tmp_path_factory.mktemp("own"))
 
 
+@pytest.mark.slow
 def test_example_runs_every_tool(run, capsys):
     # Ueda's attractor at k = 0.05, B = 7.5 is chaotic with a maximal exponent of about 0.1 per unit t
     assert 0.08 < run["mle"] < 0.13
@@ -65,6 +66,7 @@ def test_gradient_of_a_user_model_matches_finite_differences(example):
     np.testing.assert_allclose(g["forcing"][0], (fd[2] - fd[3]) / (2e-4 * 5.0), rtol=1e-4)
 
 
+@pytest.mark.slow
 def test_own_model_on_the_command_line(tmp_path):
     spec = f"{EXAMPLE}:Ueda"
     out = tmp_path / "s.json"

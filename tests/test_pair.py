@@ -44,6 +44,7 @@ def test_simulation_equals_the_sweep_engine():
     assert ok and J == pytest.approx(float(ds["ppv_X"]), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_sensitivities_are_the_closed_form_derivatives():
     """d ln A / d ln p of A = F_a / sqrt(D), D = (1 - W^2)^2 + (2 zeta W)^2, for rms_ac_X = A / sqrt 2."""
     res = sensitivity(GearPair(LINEAR), objective="rms_ac_X", mode="reverse")

@@ -5,6 +5,7 @@ import io
 import time
 
 import numpy as np
+import pytest
 
 import jaxgear as jg
 from jaxgear.cli import main
@@ -58,6 +59,7 @@ def test_without_a_terminal_only_a_summary_line_and_quiet_silences_it():
     assert log.getvalue().splitlines() == lines
 
 
+@pytest.mark.slow
 def test_a_sweep_reports_its_points_live_and_its_numbers_do_not_change(monkeypatch):
     from rich.console import Console
 

@@ -31,6 +31,7 @@ def _run(gear, rpm, **kw):
     return jg.simulate(gear=gear, rpm=rpm, transient=0, periods=PERIODS, samples_per_period=1, **kw)
 
 
+@pytest.mark.slow
 def test_tight_diffrax_solve_matches_dop853(reference):
     gear, rpm, separates, y, X = reference
     sim = _run(gear, rpm, steps=64, solver="dopri8", adaptive=True, rtol=1e-11, atol=1e-14)

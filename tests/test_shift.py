@@ -42,6 +42,7 @@ def test_friction_law_opposes_slip_and_is_bounded(slip, capacity, width):
 
 
 @pytest.mark.parametrize("which", ["up", "down"])
+@pytest.mark.slow
 def test_angular_momentum_balance(which, request):
     """Within each gear d p_psi / dt = T_m - rho_v T_load: the change equals the impulse, to round-off."""
     res = request.getfixturevalue(which)
@@ -74,6 +75,7 @@ def test_upshift_numbers(up):
 # each example is a 0.3 s shift (~2 s): a few random schedules, no shrinking
 @settings(max_examples=4, deadline=None, phases=[Phase.explicit, Phase.reuse, Phase.generate])
 @given(st.floats(0.005, 0.03), st.floats(0.0, 0.02), st.floats(0.0, 0.03), st.floats(900.0, 2000.0))
+@pytest.mark.slow
 def test_friction_never_accelerates_the_slip_over_schedules(down_at, gap, neutral, load):
     sched = Schedule(ramp_down=down_at, release=down_at + gap, engage=down_at + gap + neutral, end=0.3)
     res = shift(Params(axial_load=load), gear_from=1, gear_to=2, rpm=3000.0, schedule=sched)
@@ -121,6 +123,7 @@ def test_cli_shift(tmp_path, capsys):
     assert len(err) == 1 and "overlaps" in err[0]
 
 
+@pytest.mark.slow
 def test_fig6_accelerations_match_simulate():
     from jaxgear.studies.accelerations import shaft_accelerations
     from jaxgear.studies.simulation import simulate
@@ -143,6 +146,7 @@ def test_schedule_defaults_are_valid():
     assert math.isfinite(parse_schedule("ramp_up=0.03").ramp_up)
 
 
+@pytest.mark.slow
 def test_sync_time_sensitivity_to_axial_load():
     from jaxgear.studies.shift import shift_sensitivity
 

@@ -94,6 +94,7 @@ def test_derived_mesh_values_of_model_md(gear, c_n, omega_c):
         np.testing.assert_allclose(merged.mesh_damping[0], 3468.0, rtol=1e-3)  # MODEL.md 9.9: 3x
 
 
+@pytest.mark.slow
 def test_static_deflection_is_differentiable_and_vmappable():
     import equinox as eqx
     import jax

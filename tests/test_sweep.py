@@ -18,6 +18,7 @@ def pair_both():
     return bifurcation(GearPair(PAIR), param="frequency", values=FREQ, sweep="both")
 
 
+@pytest.mark.slow
 def test_batched_point_equals_simulate():
     rpm = np.array([3000.0, 3200.0, 17000.0])
     ds = bifurcation(gear=2, rpm=rpm, transient=150, periods=68)
@@ -53,6 +54,7 @@ def test_ensemble_finds_both_attractors_in_the_band(pair_both):
     np.testing.assert_array_equal(ds["n_attractors"].values, [1, 2, 1])
 
 
+@pytest.mark.slow
 def test_chunked_continuation_matches_one_chain_away_from_seams():
     rpm = np.linspace(2000.0, 5000.0, 24)
     kw = dict(gear=2, rpm=rpm, sweep="forward", transient=120, periods=68)
@@ -66,6 +68,7 @@ def test_chunked_continuation_matches_one_chain_away_from_seams():
     np.testing.assert_allclose(three["rms_Xm0"].values[regular], one["rms_Xm0"].values[regular], rtol=2e-4)
 
 
+@pytest.mark.slow
 def test_parameter_axis_and_two_dimensional_grid():
     ds = bifurcation(gear=2, rpm=np.array([3000.0, 3500.0]), param="bearing_stiffness",
                      values=np.array([1e7, 3.5e7, 1e8]), transient=60, periods=34)
@@ -74,6 +77,7 @@ def test_parameter_axis_and_two_dimensional_grid():
     np.testing.assert_allclose(ds["Xm2"].values[2, 1], np.asarray(sim.poincare_X[:, 0]), atol=1e-10)
 
 
+@pytest.mark.slow
 def test_failed_points_are_flagged_and_masked_without_touching_the_rest():
     # 48 steps per mesh period is stable at 12000 rpm (h = 1.2 us) but not at 3000 rpm (4.65 us)
     ds = bifurcation(gear=2, rpm=np.array([3000.0, 12000.0]), steps=48, transient=50,
@@ -116,6 +120,7 @@ def test_lyapunov_exponent_of_the_linear_branch_is_minus_zeta():
     assert list(ds["regime"].values) == ["periodic-1", "periodic-1"]
 
 
+@pytest.mark.slow
 def test_gearbox_exponent_separates_regular_and_chaotic_points():
     ds = bifurcation(gear=2, rpm=np.array([2000.0, 8000.0]), lyapunov=True)
     mle = ds["mle"].values
@@ -124,6 +129,8 @@ def test_gearbox_exponent_separates_regular_and_chaotic_points():
     np.testing.assert_allclose(ds["mle_per_period"].values, mle * 60 / (86 * np.array([2000.0, 8000.0])), rtol=1e-12)
 
 
+@pytest.mark.devices(2)
+@pytest.mark.slow
 def test_chunks_stepped_side_by_side_equal_each_chunk_alone():
     """16 chunks on 2 devices: 8 chains per device run as the lanes of one scan, each with its own step counts."""
     rpm = np.concatenate([np.linspace(2500.0, 3000.0, 16), np.linspace(17000.0, 17310.0, 16)])  # mixed step counts

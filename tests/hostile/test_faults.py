@@ -72,6 +72,7 @@ def test_a_second_run_on_the_same_output_is_refused_while_the_first_holds_it(tmp
     assert main([*quick(), "--out", str(out)]) == 0 and out.exists() and not (tmp_path / "r.nc.lock").exists()
 
 
+@pytest.mark.slow
 def test_two_concurrent_runs_do_not_both_report_writing(tmp_path):
     out = tmp_path / "r.nc"
     args = ["bifurcation", "--rpm", "3000:3500:2", "--transient-periods", "200", "--periods", "200", "--out", str(out)]
@@ -131,6 +132,7 @@ def test_ctrl_c_while_the_command_starts_exits_130_without_a_traceback(tmp_path,
     assert not (tmp_path / "r.nc").exists()
 
 
+@pytest.mark.slow
 def test_diverged_batches_and_searches_are_written_and_exit_3(tmp_path, capsys):
     bad = ["--steps", "48", "--transient-periods", "20", "--periods", "10"]
     assert main(["lyapunov", "--rpm", "3000", *bad, "--out", str(tmp_path / "l.nc")]) == 3
