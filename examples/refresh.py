@@ -2,7 +2,7 @@
 
     .venv/bin/python examples/refresh.py            # rerun what is stale, copy its figures, write docs/validation.md
     .venv/bin/python examples/refresh.py --list     # say what is stale and why, run nothing
-    .venv/bin/python examples/refresh.py fig16 ...  # only these studies (then the page)
+    .venv/bin/python examples/refresh.py fig16 ...  # only these studies (then the page; --no-page: not the page)
 
 `STUDIES` is the list of what makes the docs' figures and the validation page's inputs: each
 study's command line, the files whose stamps decide whether it is current, and the figures it
@@ -88,7 +88,7 @@ STUDIES = [
           {f"{RES}/orbits_pair.png": f"{FIG}/orbits_pair.png"}, 0.5),
     Study("orbits_gear1", ("examples/paper_orbits.py", "gear1"),
           (*(f"{RES}/orbits_gear1{p}.nc" for p in ("", "_upper", "_fold_low", "_fold_high")), f"{FIG}/orbits_gear1.png"),
-          {f"{RES}/orbits_gear1.png": f"{FIG}/orbits_gear1.png"}, 3.0),
+          {f"{RES}/orbits_gear1.png": f"{FIG}/orbits_gear1.png"}, 12.0),
     Study("orbits_gear2", ("examples/paper_orbits.py", "gear2"),
           (f"{RES}/orbits_gear2.nc", f"{RES}/orbits_gear2_entry.nc", f"{FIG}/orbits_gear2.png",
            f"{FIG}/orbits_gear2_entry.png"),
@@ -170,8 +170,11 @@ def main(argv: list[str]) -> int:
     if todo:
         print(f"{len(todo)} of {len(chosen)} studies to rerun, about {total:g} min on 2 cores", flush=True)
     for s, _ in todo:
+        if not s.stale():  # made current meanwhile (by a refresh running beside this one)
+            print(f"== {s.name}: current now, not rerun", flush=True)
+            continue
         _run(s)
-    if todo or page_why:
+    if (todo or page_why) and "--no-page" not in argv:
         _run(PAGE)
     return 0
 
