@@ -104,9 +104,6 @@ STUDIES = [
           (f"{FIG}/chaos_map.png", f"{FIG}/chaos_map_chaotic_fraction.png"),
           {f"{RES}/map.png": f"{FIG}/chaos_map.png", f"{RES}/map_chaotic_fraction.png": f"{FIG}/chaos_map_chaotic_fraction.png"},
           12.0),
-    # docs/performance.md's 100,000-point map (made there by two processes across a SIGKILL; one process here)
-    _cli("map100k", ("map", "--gear", "2", "--rpm", "3000:15000:400", "--param", "bearing_stiffness", "--values",
-                     "1e6:8e9:250:log", "--transient-periods", "60", "--periods", "34"), 16.0),
     Study("optimise_bearing", ("examples/tune_bearing_stiffness.py",),
           (f"{RES}/tune_bearing_stiffness.json", f"{FIG}/optimise_bearing.png"), {}, 6.0),
     Study("own_model", ("examples/own_model.py",), (f"{FIG}/own_model.png",),
