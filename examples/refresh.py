@@ -93,9 +93,9 @@ STUDIES = [
           (f"{RES}/orbits_gear2.nc", f"{RES}/orbits_gear2_entry.nc", f"{FIG}/orbits_gear2.png",
            f"{FIG}/orbits_gear2_entry.png"),
           {f"{RES}/orbits_gear2.png": f"{FIG}/orbits_gear2.png",
-           f"{RES}/orbits_gear2_entry.png": f"{FIG}/orbits_gear2_entry.png"}, 3.0),
+           f"{RES}/orbits_gear2_entry.png": f"{FIG}/orbits_gear2_entry.png"}, 10.0),
     Study("interpretation", ("examples/interpretation.py",),
-          (f"{RES}/interpretation.nc", f"{FIG}/interpretation_scaling.png"), {}, 5.0),
+          (f"{RES}/interpretation.nc", f"{FIG}/interpretation_scaling.png"), {}, 9.0),
     # make run's two commands (the README's first figures)
     _cli("gear2_bifurcation", ("bifurcation", "--gear", "2", "--rpm", "1000:20000:200", "--sweep", "both", "--lyapunov"),
          1.5),
