@@ -49,7 +49,8 @@ figures: venv
 # Every study behind the docs (examples/refresh.py's list: the paper's figures, the orbits, the interpretation
 # study, the README's and docs' other figures), rerun when its stamp does not match: a missing result, another
 # version, other settings, or changed code of any jaxgear module or script it ran (jaxgear.io.stamp); its figures
-# copied to docs/figures, then the validation page (docs/validation.md). From nothing, about 80 minutes on 2 cores;
+# copied to docs/figures, then the validation page (docs/validation.md). From nothing, about 70 minutes on the 2-core
+# AMD EPYC Zen 4 VM (2026-12-21; the sequential orbit continuations take 23 of them);
 # the page's inputs alone (a clean clone, where docs/figures is current) about 45. `--list` says what is stale.
 validate: venv
 	$(BIN)/python examples/refresh.py
