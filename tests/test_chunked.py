@@ -69,6 +69,7 @@ def test_a_store_with_other_settings_is_refused(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_ctrl_c_says_where_the_finished_chunks_are(tmp_path):
     out = tmp_path / "m.nc"
     store = tmp_path / "m.nc.zarr"

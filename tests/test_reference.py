@@ -43,6 +43,7 @@ def test_tight_diffrax_solve_matches_dop853(reference):
     np.testing.assert_allclose(np.asarray(sim.final_y), y[-1], rtol=1e-6, atol=1e-9 * np.abs(y[-1]).max())
 
 
+@pytest.mark.slow
 def test_default_rk4_matches_dop853(reference):
     gear, rpm, separates, y, X = reference
     sim = _run(gear, rpm)
