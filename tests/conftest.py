@@ -146,15 +146,7 @@ _TIMES: dict[str, list[float]] = {}  # nodeid -> [wall s of setup + call + teard
 _STATS = os.environ.setdefault("JAXGEAR_TEST_STATS", tempfile.mkdtemp(prefix="jaxgear-tests-stats-"))
 
 
-@pytest.hookimpl(hookwrapper=True)
-def pytest_runtest_makereport(item, call):
-    key = f"compile_s:{call.when}"
-    start = item.stash.get(_PHASE_START, 0.0)
-    item.user_properties.append((key, _CACHE["compile_s"] - start))
-    yield
-
-
-_PHASE_START = pytest.StashKey[float]()
+_PHASE_START = pytest.StashKey[float]()  # the compile seconds when the test's current phase began
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -163,14 +155,13 @@ def pytest_runtest_setup(item):
     item.stash[_PHASE_START] = _CACHE["compile_s"]
 
 
-@pytest.hookimpl(tryfirst=True)
-def pytest_runtest_call(item):
-    item.stash[_PHASE_START] = _CACHE["compile_s"]
-
-
-@pytest.hookimpl(tryfirst=True)
-def pytest_runtest_teardown(item, nextitem):
-    item.stash[_PHASE_START] = _CACHE["compile_s"]
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Each phase's report carries the compile seconds since the phase began; the next phase begins here."""
+    now = _CACHE["compile_s"]
+    item.user_properties.append((f"compile_s:{call.when}", now - item.stash.get(_PHASE_START, now)))
+    item.stash[_PHASE_START] = now
+    yield
 
 
 def pytest_runtest_logreport(report):
