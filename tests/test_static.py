@@ -106,13 +106,13 @@ def test_static_deflection_is_differentiable_and_vmappable():
     p = jg.Params(**QUIET)
     k = p.mesh_stiffness_2
     r_cb = p.pinion_radius_2 * np.cos(p.helix_angle_2)
-    np.testing.assert_allclose(jax.grad(deflection)(k, p), -p.motor_torque / (r_cb * k**2), rtol=1e-8)
+    np.testing.assert_allclose(jax.jit(jax.grad(deflection))(k, p), -p.motor_torque / (r_cb * k**2), rtol=1e-8)
 
     stiff = np.array([1e6, 3.5e7, 8e9])
     batch = p.replace(bearing_stiffness=stiff)
     axes = eqx.tree_at(lambda q: q.bearing_stiffness, jax.tree_util.tree_map(lambda _: None, p), 0,
                        is_leaf=lambda x: x is None)
-    q = jax.vmap(lambda b: twospeed.static_equilibrium(twospeed.assemble(b, 2, 3000.0))[:20], in_axes=(axes,))(batch)
+    q = jax.jit(jax.vmap(lambda b: twospeed.static_equilibrium(twospeed.assemble(b, 2, 3000.0))[:20], in_axes=(axes,)))(batch)
     F0 = p.mesh_stiffness_0 * ((q @ np.asarray(twospeed.assemble(p, 2, 3000.0).G[1])) - p.backlash)
     np.testing.assert_allclose(F0, F0[1], rtol=1e-9)  # the supports carry the same static mesh load
     u = np.linalg.norm(q[:, 13:16], axis=1)

@@ -44,7 +44,7 @@ from jaxgear.progress import Progress
 
 __all__ = ["run_chunked", "store_path", "in_progress", "STORE_FORMAT"]
 
-STORE_FORMAT = 3  # 3: a zarr store; 2 was a folder of netCDF parts with a JSON manifest (`<out>.parts`)
+STORE_FORMAT = 4  # 4: a zarr store with its attributes recorded; 3 recorded no attributes; 2 was a folder of netCDF parts with a JSON manifest (`<out>.parts`)
 RECORD = "jaxgear_store"  # the group attribute holding the run's settings and the finished chunks
 TEXT_WIDTH = 64  # characters kept of a text variable (regime names, status): a longer one is refused, never cut
 _ZARR = dict(zarr_format=2, consolidated=False)
@@ -168,7 +168,7 @@ def _open_store(store: Path, key: str, resume: bool) -> dict | None:
         raise ParameterError(f"{store} was made with other settings (the values, --chunk, the model, its parameters "
                              "or the sweep's options differ): delete it or choose another --out")
     if record.get("format") != STORE_FORMAT or not isinstance(record.get("chunks"), dict) or \
-            not isinstance(record.get("layout"), dict):
+            not isinstance(record.get("layout"), dict) or not isinstance(record.get("attributes"), dict):
         raise ParameterError(f"{store} was written by another version of jaxgear (another store format): delete it "
                              "to start again")
     changed = _layout_changes(store, record)
@@ -194,6 +194,43 @@ def _layout(store: Path) -> dict:
                             fill_value=str(meta.get("fill_value")),
                             dims=list(array.attrs.get("_ARRAY_DIMENSIONS", [])))
     return layout
+
+
+def _attributes(store: Path) -> dict:
+    """Every attribute the merged result will carry, as stored: the group's (less the run's record) under "",
+    and each array's (units, long names, the settings copied as attributes) under its name."""
+    import zarr
+
+    group = zarr.open_group(str(store), mode="r", zarr_format=2)
+    attributes = {"": {k: v for k, v in group.attrs.items() if k != RECORD}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        arrays = list(group.arrays())
+    for name, array in arrays:
+        attributes[name] = dict(array.attrs)
+    return json.loads(json.dumps(attributes, sort_keys=True, default=str))  # as JSON reads them back
+
+
+def _attribute_changes(store: Path, record: dict) -> str | None:
+    """Which attribute differs from the one the store was laid out with (None: none), named."""
+    try:
+        now = _attributes(store)
+    except Exception as err:  # unreadable metadata: zarr raises many kinds
+        return f"its attributes cannot be read ({type(err).__name__})"
+    laid = record.get("attributes")
+    if not isinstance(laid, dict):
+        return "its record of the attributes is missing"
+    for owner in sorted(set(laid) | set(now)):
+        a, b = laid.get(owner, {}), now.get(owner, {})
+        where = "the store's" if owner == "" else f"{owner}'s"
+        for key in sorted(set(a) | set(b)):
+            if key not in b:
+                return f"{where} attribute {key} was removed"
+            if key not in a:
+                return f"{where} attribute {key} was added"
+            if json.dumps(a[key], sort_keys=True) != json.dumps(b[key], sort_keys=True):
+                return f"{where} attribute {key} is {str(b[key])[:40]!r} (laid out as {str(a[key])[:40]!r})"
+    return None
 
 
 def _fixed_digest(ds: xr.Dataset, axis: str) -> str:
@@ -223,6 +260,9 @@ def _layout_changes(store: Path, record: dict) -> str | None:
     extra = sorted(set(now) - set(record["layout"]))
     if extra:
         return f"it holds an array {extra[0]} it was not laid out with"
+    changed = _attribute_changes(store, record)
+    if changed:
+        return changed
     try:
         with _open(store) as ds:
             fixed = _fixed_digest(ds, record["axis"])
@@ -271,6 +311,7 @@ def _create(store: Path, ds: xr.Dataset, axis: str, values: np.ndarray, chunk: i
         import zarr
 
         record["layout"] = _layout(tmp)  # as zarr wrote it: a resumed run refuses a store whose layout changed
+        record["attributes"] = _attributes(tmp)  # and one whose attributes were edited
         with _open(tmp) as laid:
             record["fixed_sha256"] = _fixed_digest(laid, axis)
         zarr.open_group(str(tmp), mode="r+", zarr_format=2).attrs[RECORD] = record
@@ -385,6 +426,9 @@ def _merge(store: Path, record: dict, axis: str, n_chunks: int) -> xr.Dataset:
         merged = ds.load()
     if _fixed_digest(merged, axis) != record["fixed_sha256"]:
         raise ParameterError(f"{store}: its variables not along {axis} changed while the map ran; the store is kept")
+    changed = _attribute_changes(store, record)
+    if changed:
+        raise ParameterError(f"{store}: {changed} while the map ran; the store is kept")
     merged.attrs.pop(RECORD, None)
     for name, var in merged.variables.items():
         var.encoding = {}

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import shutil
 
 import numpy as np
@@ -29,9 +30,9 @@ def fake_run(stop_after=None):
             raise Stop()
         calls.append(part.tolist())
         speeds = np.array([1.0, 2.0, 3.0])
-        return xr.Dataset({"mle": ((AXIS, "rpm"), part[:, None] * speeds[None, :])},
+        return xr.Dataset({"mle": ((AXIS, "rpm"), part[:, None] * speeds[None, :], dict(units="1/s"))},
                           coords={AXIS: part, "rpm": speeds}, attrs=dict(n_points=3 * len(part), n_failed=0,
-                                                                          elapsed_s=0.0))
+                                                                          elapsed_s=0.0, gear=2))
 
     run.calls = calls
     return run
@@ -219,6 +220,29 @@ def test_a_store_whose_layout_was_changed_is_refused_never_merged(tmp_path, dama
     with pytest.raises(ParameterError, match=message):
         resume(out)
     assert not out.exists()
+
+
+def _edit_attributes(path, **changes):
+    attrs = json.loads((path / ".zattrs").read_text())
+    attrs.update(changes)
+    for key in [k for k, v in changes.items() if v is None]:
+        del attrs[key]
+    (path / ".zattrs").write_text(json.dumps(attrs))
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda store: _edit_attributes(store / "mle", units="N/m"), "mle's attribute units is 'N/m' (laid out as '1/s')"),
+    (lambda store: _edit_attributes(store / "mle", long_name="something"), "mle's attribute long_name was added"),
+    (lambda store: _edit_attributes(store / "mle", units=None), "mle's attribute units was removed"),
+    (lambda store: _edit_attributes(store, gear=1), "the store's attribute gear is '1' (laid out as '2')"),
+], ids=["array-units", "array-added", "array-removed", "group"])
+def test_a_store_whose_attributes_were_edited_is_refused_never_merged(tmp_path, edit, message):
+    """Every attribute that would reach the result (the group's, each array's) is as the store was laid out."""
+    out, store = interrupted(tmp_path)
+    edit(store)
+    with pytest.raises(ParameterError, match=re.escape(message)):
+        resume(out)
+    assert not out.exists() and store.exists()
 
 
 def test_a_record_of_a_chunk_the_map_does_not_have_is_dropped(tmp_path):
