@@ -25,6 +25,8 @@ from jaxgear.cli.options import (MAX_AXIS_POINTS, ConfigOpt, GearOpt, ModelOpt, 
                                  SetOpt, StepsOpt, StrictOpt, TransientOpt, ValuesOpt, check_image, load_model,
                                  load_params, parse_axis)
 from jaxgear import progress as reporting
+from jaxgear.cli.contract import user_error
+from jaxgear.cli.bounds import check_axes, check_continuation, check_optimise, check_sensitivity, check_speeds
 from jaxgear.io.files import OutputError, check_outputs, lock, release_all, write_atomic, written
 from jaxgear.io.provenance import set_command_line, version
 from jaxgear.models.base import check_distinct
@@ -254,6 +256,10 @@ def bifurcation(
     if chunks is not None and sweep not in ("forward", "backward", "both"):
         raise ParameterError(f"--chunks is for continuation sweeps (forward, backward, both), not {sweep}")
     speeds, axis = _speeds(rpm), parse_axis(values, "--values") if values is not None else None
+    check_axes(m, param, speeds is not None)
+    check_speeds(m, speeds)
+    if param is not None and param == m.speed_axis:
+        check_speeds(m, axis, "--values")
     with _writing({"--out": out, "--plot": plot}, [config, _model_file(model)], overwrite=overwrite,
                   kinds={"--out": NC, "--plot": FIG}):
         ds = run(m, rpm=speeds, param=param, values=axis, sweep=sweep, transient=transient_periods, periods=periods,
@@ -331,7 +337,11 @@ def continuation_command(
         raise ParameterError(f"--ds-min {ds_min!r} is not allowed: must be > 0 and at most the first step "
                              f"{min(0.1, 1.0 / n):g}")
     speed = param == "rpm" and m.speed_axis is not None
-    axis = m.speed_axis if speed else param
+    axis = m.speed_axis if speed else m.check_axis(param)
+    if speed and rpm is not None:
+        raise ParameterError(f"--rpm {rpm:g} beside --param rpm: the speeds are --values {values}; drop --rpm")
+    check_continuation(m, axis, a, b, period=period, steps=steps, transient=transient_periods, max_points=max_points,
+                       doubled=doubled_out is not None, sweep_points=sweep_points)
     with _writing({"--out": out, "--plot": plot, "--doubled-out": doubled_out}, [config, _model_file(model)],
                   overwrite=overwrite, kinds={"--out": NC, "--plot": FIG, "--doubled-out": NC}):
         ds = follow_branch(m, axis, a, b, periods=period, steps=steps, transient=transient_periods,
@@ -410,10 +420,11 @@ def chaos_map(
     if m.speed_axis is not None and speeds is None:
         raise ParameterError(f"--rpm is required for the {m.name} model (input speeds, A:B:N)")
     axis_values = parse_axis(values, "--values")
+    check_axes(m, param, speeds is not None)
     m.check_axis(param)
     check_distinct(param, m.check_values(param, axis_values))
     if speeds is not None and m.speed_axis is not None:
-        m.check_speeds(speeds)
+        check_speeds(m, speeds)
     n_record = m.default_record() if periods is None else periods
     n_points = len(axis_values) * (1 if speeds is None else len(speeds))
     # the merged map: the section of every point (values and rates) and its exponent, read back once to verify it
@@ -473,6 +484,7 @@ def sensitivity_command(
     if top is not None and top < 1:
         raise ParameterError(f"--top {top} is not allowed: must be >= 1")
     speeds = _speeds(rpm)
+    check_sensitivity(m, speeds, names, method, members, not no_check, transient_periods, periods, steps)
     with _writing({"--out": out}, [config, _model_file(model)], overwrite=overwrite, kinds={"--out": JSON}):
         res = sensitivity(m, rpm=speeds, objective=objective, parameters=names, method=method, mode=mode,
                           check=not no_check, members=members, step=step, transient=transient_periods,
@@ -529,6 +541,7 @@ def optimise_command(
         typer.echo(f"  [{h['evaluation']:3d}] {h['phase']:<6}  {vals}  J {h['objective']:.8g}  {grads}")
 
     speeds = _speeds(rpm)
+    check_optimise(m, speeds, param, starts, max_evaluations, transient_periods, periods, steps)
     with _writing({"--out": out, "--plot": plot}, [config, _model_file(model)], overwrite=overwrite,
                   kinds={"--out": JSON, "--plot": FIG}):
         res = optimise(m, rpm=speeds, objective=objective, parameters=tuple(param), bounds=box, starts=starts,
@@ -706,6 +719,8 @@ def _command(argv: list[str] | None) -> int:
         # the command's own task: it prints the summaries of its work at the end, and nothing when the command fails
         with reporting.Progress("jaxgear", summary_only=True) as command:
             code = app(args=_quiet_first(args), prog_name="jaxgear", standalone_mode=False)
+            if code == EXIT_INTERRUPTED:  # click's answer to a KeyboardInterrupt in the command (a user's import)
+                raise KeyboardInterrupt
             if code not in (None, 0):  # click returns an Exit's code here: the command's own line says what failed
                 command.inner.clear()
     except typer.Exit as e:
@@ -722,21 +737,29 @@ def _command(argv: list[str] | None) -> int:
     except ParameterError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    except ValueError as e:  # solver names and similar option values
-        print(f"error: {e}".splitlines()[0], file=sys.stderr)
-        return EXIT_USAGE
-    except OSError as e:
-        print(f"error: {e.strerror or e}: {e.filename or ''}".rstrip(": "), file=sys.stderr)
-        return EXIT_USAGE
-    except Exception as e:  # a bug, not the user's mistake: still one line (JAXGEAR_TRACEBACK=1 shows it whole)
-        if os.environ.get("JAXGEAR_TRACEBACK"):
-            raise
-        message = str(e).strip().splitlines()[0] if str(e).strip() else ""
-        print(f"error: internal error {type(e).__name__}: {message} (please report it; JAXGEAR_TRACEBACK=1 shows "
-              "the traceback)", file=sys.stderr)
-        return 1
+    except Exception as e:
+        where = user_error(e)  # raised inside the user's own model file: theirs, at its line
+        if where is not None:
+            print(f"error: in your model, {where}", file=sys.stderr)
+            return EXIT_USAGE
+        return _other_error(e)
     return code if isinstance(code, int) else 0
 
+
+def _other_error(e: Exception) -> int:
+    """Exit code and one line for an exception that is neither a refusal nor the user's model's."""
+    if isinstance(e, ValueError):  # solver names and similar option values
+        print(f"error: {e}".splitlines()[0], file=sys.stderr)
+        return EXIT_USAGE
+    if isinstance(e, OSError):
+        print(f"error: {e.strerror or e}: {e.filename or ''}".rstrip(": "), file=sys.stderr)
+        return EXIT_USAGE
+    if os.environ.get("JAXGEAR_TRACEBACK"):  # a bug, not the user's mistake: still one line unless asked
+        raise e
+    message = str(e).strip().splitlines()[0] if str(e).strip() else ""
+    print(f"error: internal error {type(e).__name__}: {message} (please report it; JAXGEAR_TRACEBACK=1 shows "
+          "the traceback)", file=sys.stderr)
+    return 1
 
 if __name__ == "__main__":
     sys.exit(main())

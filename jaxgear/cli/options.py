@@ -8,6 +8,8 @@ from typing import Optional
 import numpy as np
 import typer
 
+from jaxgear.cli.bounds import check_speeds
+from jaxgear.cli.contract import check_class, check_contract, user_error
 from jaxgear.models import Model, as_model, get_model
 from jaxgear.params import ParameterError, ParameterSet
 
@@ -27,11 +29,73 @@ def parse_sets(sets: list[str]) -> dict[str, str]:
     return updates
 
 
+def model_class(model: str | type[Model]) -> type[Model]:
+    """`get_model`, with an error raised inside a model file of the user's told at its file and line."""
+    try:
+        cls = get_model(model)
+    except ParameterError as err:
+        where = user_error(err.__context__) if err.__context__ is not None else None
+        if where is None:
+            raise
+        raise ParameterError(f"model {model!r} could not be loaded: {where}") from None
+    check_class(cls)
+    return cls
+
+
+MAX_CONFIG_DEPTH = 8  # brackets and braces nested in a parameter file: a name = [list of numbers] needs 2
+
+
+def config_depth(text: str) -> int:
+    """The deepest nesting of [ ] and { } in TOML text, strings and comments skipped: counted without parsing,
+    so that a file nested without limit is refused before Python's recursive parser meets it."""
+    depth = deepest = i = 0
+    n = len(text)
+    while i < n:
+        c = text[i]
+        if c == "#":
+            i = text.find("\n", i)
+            i = n if i < 0 else i
+        elif text.startswith('"""', i) or text.startswith("'''", i):
+            end = text.find(text[i:i + 3], i + 3)
+            i = n if end < 0 else end + 2
+        elif c == '"':
+            i += 1
+            while i < n and text[i] not in '"\n':
+                i += 2 if text[i] == "\\" else 1
+        elif c == "'":
+            end = text.find("'", i + 1)
+            i = n if end < 0 else end
+        elif c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth -= 1
+        i += 1
+    return deepest
+
+
+def _check_config(config: Path) -> None:
+    """A parameter file nested deeper than any parameter set is refused in one line (its size: `from_toml`)."""
+    from jaxgear.params import MAX_CONFIG_BYTES
+
+    try:
+        with open(config, "rb") as handle:
+            raw = handle.read(MAX_CONFIG_BYTES + 1)
+    except OSError:
+        return  # `from_toml` says what is wrong with the file
+    if len(raw) <= MAX_CONFIG_BYTES:
+        depth = config_depth(raw.decode("utf-8", errors="replace"))
+        if depth > MAX_CONFIG_DEPTH:
+            raise ParameterError(f"--config {config}: brackets nested {depth} deep, more than the {MAX_CONFIG_DEPTH} any "
+                                 "parameter file needs: a parameter file is a list of name = value")
+
+
 def load_params(model: str | type[Model], config: Optional[Path], sets: list[str]) -> ParameterSet:
     """The model's parameters: its defaults, then the TOML file `config`, then the `--set name=value` overrides."""
-    cls = get_model(model)
+    cls = model_class(model)
     base = as_model(None, model=cls).params
     if config is not None:
+        _check_config(config)
         base = type(base).from_toml(config)
     updates = parse_sets(sets)
     return type(base).from_dict(updates, base=base) if updates else base
@@ -40,7 +104,7 @@ def load_params(model: str | type[Model], config: Optional[Path], sets: list[str
 def load_model(model: str, config: Optional[Path], sets: list[str], *, gear: int | None = None,
                rpm=None) -> Model:
     """The model `model` (a name or file.py:Class) with its parameters (`load_params`), gear and speed."""
-    cls = get_model(model)
+    cls = model_class(model)
     m = as_model(load_params(cls, config, sets), model=cls)
     changes = {}
     if gear is not None:
@@ -51,8 +115,11 @@ def load_model(model: str, config: Optional[Path], sets: list[str], *, gear: int
         if m.speed_axis is None:
             raise ParameterError(f"model {m.name!r} has no input speed: drop --rpm (sweep a parameter with "
                                  "--param/--values)")
+        check_speeds(m, [rpm])
         changes[m.speed_axis] = rpm
-    return m.replace(**changes) if changes else m
+    m = m.replace(**changes) if changes else m
+    check_contract(m)
+    return m
 
 
 MAX_AXIS_POINTS = 1_000_000  # an axis of more points than this is a typo, or a map's job

@@ -1,0 +1,109 @@
+"""A model of one's own, checked at the door, and its errors reported as its own.
+
+When a command is given `--model file.py:Class` (or `module:Class`), before any work:
+
+* the class defines every method `jaxgear.Model` leaves abstract (`vector_field`,
+  `initial_state`, `period`, `observables`);
+* at its operating point, `period(args)` is finite and positive;
+* `initial_state(args)` is a finite 1-D array, and `vector_field(0, y0, args)` a finite array of
+  the same shape;
+* `observables` names at least one output, every name is found among `outputs`, and
+  `output_values(0, y0, args)` gives one finite value per output.
+
+A broken contract is one line naming the method (exit 2). An exception raised inside the user's
+code, here or later in the work (its import, its vector field traced by a sweep, its
+observables), is reported as the user's: the file, the line, and the exception's one line
+(`user_error`: 'NameError: name 'k' is not defined (my_gearbox.py, line 12)'), exit 2, never "internal error".
+"""
+
+from __future__ import annotations
+
+import sys
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from jaxgear.models import MODELS, Model
+from jaxgear.params import ParameterError
+
+__all__ = ["check_class", "check_contract", "user_error", "USER_MODULE_PREFIX"]
+
+USER_MODULE_PREFIX = "jaxgear_user_model_"  # the module name `jaxgear.models` gives a loaded model file
+
+
+def _is_own(m: Model) -> bool:
+    return type(m) not in MODELS.values()
+
+
+def _array(value, method: str, what: str) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{method} returns {type(value).__name__}, not an array of numbers ({what})") from None
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(f"{method} returns non-finite values at the operating point ({what})")
+    return a
+
+
+def check_class(cls: type[Model]) -> None:
+    """Refuse a model class of one's own that leaves a method of the contract undefined, naming it."""
+    missing = sorted(getattr(cls, "__abstractmethods__", ()))
+    if missing and cls not in MODELS.values():
+        raise ParameterError(f"model {cls.__name__} does not define {missing[0]}: a Model must define vector_field, "
+                             "initial_state, period and observables (docs/models.md)")
+
+
+def check_contract(m: Model) -> None:
+    """Refuse, naming the method, a model of one's own that breaks the `Model` contract (a no-op for jaxgear's)."""
+    if not _is_own(m):
+        return
+    where = f"model {type(m).__name__}"
+    args = m.prepare(m.arrays())
+    T = np.asarray(m.period(args), dtype=float)
+    if T.shape != () or not (np.isfinite(T) and T > 0):
+        raise ParameterError(f"{where}: period() returns {T!r} at its operating point: it must be one finite number "
+                             "> 0 (the forcing period)")
+    y0 = _array(m.initial_state(args), f"{where}: initial_state()", "the state at t = 0")
+    if y0.ndim != 1 or y0.size == 0:
+        raise ParameterError(f"{where}: initial_state() returns shape {y0.shape}: it must be a 1-D state vector")
+    f = _array(m.vector_field(0.0, y0, args), f"{where}: vector_field()", "dy/dt at the initial state")
+    if f.shape != y0.shape:
+        raise ParameterError(f"{where}: vector_field() returns shape {f.shape} for a state of shape {y0.shape}: "
+                             "dy/dt must have the state's shape")
+    names = m.observables
+    if isinstance(names, str) or not names or not all(isinstance(n, str) and n for n in names):
+        raise ParameterError(f"{where}: observables must be a tuple of one or more output names, got {names!r}")
+    missing = [n for n in names if n not in m.outputs]
+    if missing:
+        raise ParameterError(f"{where}: observable {missing[0]!r} is not among its outputs {tuple(m.outputs)}")
+    values, rates = m.output_values(0.0, y0, args)
+    for what, got in (("values", values), ("rates", rates)):
+        out = _array(got, f"{where}: output_values()", f"the outputs' {what} at the initial state")
+        if out.shape != (len(m.outputs),):
+            raise ParameterError(f"{where}: output_values() gives {what} of shape {out.shape} for the "
+                                 f"{len(m.outputs)} outputs {tuple(m.outputs)} (observe() gives one value and one rate "
+                                 "per observable)")
+
+
+def _user_files() -> set[str]:
+    return {str(Path(mod.__file__).resolve()) for name, mod in list(sys.modules.items())
+            if name.startswith(USER_MODULE_PREFIX) and getattr(mod, "__file__", None)}
+
+
+def user_error(err: BaseException) -> str | None:
+    """'Type: message (file, line N)' when `err` was raised inside a loaded model file of the user's, else None."""
+    files = _user_files()
+    if not files:
+        return None
+    where = None
+    if isinstance(err, SyntaxError) and err.filename and str(Path(err.filename).resolve()) in files:
+        where, text = (err.filename, err.lineno), err.msg
+    else:
+        for frame in traceback.extract_tb(err.__traceback__):
+            if str(Path(frame.filename).resolve()) in files:
+                where = (frame.filename, frame.lineno)  # the innermost frame in the user's file
+        text = str(err).strip().splitlines()[0] if str(err).strip() else ""
+    if where is None:
+        return None
+    return f"{type(err).__name__}{': ' + text if text else ''} ({Path(where[0]).name}, line {where[1]})"
