@@ -51,7 +51,7 @@ def check_speeds(m: Model, speeds, option: str = "--rpm") -> None:
     """Refuse, by `option` and its value, a speed whose forcing period would take more than MAX_STEPS_PER_PERIOD steps."""
     if m.speed_axis is None or speeds is None:
         return
-    speeds = m.check_speeds(np.atleast_1d(np.asarray(speeds, dtype=float)))
+    speeds = np.atleast_1d(np.asarray(m.check_speeds(speeds), dtype=float))  # the model's own refusals first
     n = _steps_per_period(m, speeds)
     bad = ~((n >= 1) & (n <= MAX_STEPS_PER_PERIOD))
     if not bad.any():
@@ -86,7 +86,7 @@ def _parameters(m: Model, names) -> int:
 
 def check_sensitivity(m: Model, speeds, names, method: str, members: int, check: bool, transient, periods,
                       steps) -> None:
-    if method == "ensemble" and not 2 <= members <= MAX_MEMBERS:
+    if method == "ensemble" and members > MAX_MEMBERS:  # (fewer than 2: `sensitivity` says why not)
         raise ParameterError(f"--members {members} is not allowed: an ensemble has 2 to {MAX_MEMBERS} members")
     band = band_steps(m, speeds, transient, periods, steps)
     n = _parameters(m, names)
@@ -110,7 +110,8 @@ def check_continuation(m: Model, axis: str, a: float, b: float, *, period: int, 
     """Bound a branch's work; returns the steps per period the branch will use (the study's own rule)."""
     speed = axis == m.speed_axis
     if speed:
-        check_speeds(m, [a, b], "--values")
+        for value in (a, b):  # one at a time: a range A:A is `follow_branch`'s to refuse, in its words
+            check_speeds(m, value, "--values")
     if steps is None:
         lo, hi = sorted((a, b))
         steps = int(np.max(m.default_steps({axis: np.linspace(lo, hi, 9)}))) if axis in m.operating \

@@ -115,9 +115,10 @@ def load_model(model: str, config: Optional[Path], sets: list[str], *, gear: int
         if m.speed_axis is None:
             raise ParameterError(f"model {m.name!r} has no input speed: drop --rpm (sweep a parameter with "
                                  "--param/--values)")
-        check_speeds(m, [rpm])
         changes[m.speed_axis] = rpm
-    m = m.replace(**changes) if changes else m
+    m = m.replace(**changes) if changes else m  # the model validates the speed first, in its own words
+    if rpm is not None:
+        check_speeds(m, rpm)
     check_contract(m)
     return m
 
