@@ -3,6 +3,7 @@
     .venv/bin/python examples/refresh.py            # rerun what is stale, copy its figures, write docs/validation.md
     .venv/bin/python examples/refresh.py --list     # say what is stale and why, run nothing
     .venv/bin/python examples/refresh.py fig16 ...  # only these studies (then the page; --no-page: not the page)
+    .venv/bin/python examples/refresh.py --no-cache # every compile anew (default: the user's compilation cache)
 
 `STUDIES` is the list of what makes the docs' figures and the validation page's inputs: each
 study's command line, the files whose stamps decide whether it is current, and the figures it
@@ -18,6 +19,7 @@ whenever a study ran or its own stamp is stale. `make validate` runs this.
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -129,13 +131,33 @@ def figures_shown() -> dict[str, Study]:
     return shown
 
 
+_ENV: dict = {}  # the studies' environment: this one with the compilation cache chosen once (`main`)
+
+
+def _with_cache(argv: list[str]) -> dict:
+    """The user's compilation cache for every study (`jaxgear.placement.compile_cache`): each compile paid once
+    across the studies and across refreshes; `--no-cache` or JAXGEAR_CACHE=0: none."""
+    env = dict(os.environ)
+    if "--no-cache" in argv:
+        env["JAXGEAR_CACHE"] = "0"
+        return env
+    from jaxgear.placement import compile_cache
+
+    folder = compile_cache.enable()
+    if folder is not None:
+        env.update(JAX_COMPILATION_CACHE_DIR=folder,
+                   JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=str(compile_cache.MIN_COMPILE_S))
+        print(f"compilation cache: {folder}", flush=True)
+    return env
+
+
 def _run(study: Study) -> None:
     program, *args = study.command
     argv = [sys.executable, "-m", "jaxgear", *args] if program == "jaxgear" else [sys.executable, str(ROOT / program), *args]
     started = time.perf_counter()
     print(f"== {study.name}: {' '.join(study.command)} (about {study.minutes:g} min on 2 cores)", flush=True)
     (ROOT / RES).mkdir(parents=True, exist_ok=True)
-    done = subprocess.run(argv, cwd=ROOT)
+    done = subprocess.run(argv, cwd=ROOT, env=_ENV or None)
     if done.returncode != 0:
         raise SystemExit(f"error: study {study.name} failed (exit {done.returncode}): {' '.join(study.command)}")
     for made, copy in study.figures.items():
@@ -165,6 +187,7 @@ def main(argv: list[str]) -> int:
           f"{'; '.join(f'{k}: {v[0]}' for k, v in page_why.items()) or ('after the reruns' if todo else 'current')}")
     if listing:
         return 0
+    _ENV.update(_with_cache(argv))
     todo.sort(key=lambda item: item[0].minutes)  # the cheapest first: a study that fails shows it early
     total = sum(s.minutes for s, _ in todo)
     if todo:

@@ -45,11 +45,10 @@ ROOT = Path(__file__).resolve().parents[1]
 # --- JAX's persistent compilation cache, for this run only --------------------------------------------
 # The suite compiles the same programs many times: in the `jaxgear` commands it starts as subprocesses
 # (each a new process), and in this one after `jax.clear_caches` or from jit wrappers made anew. A cache
-# directory of this run's own lets each later compile of the same program be a read. XLA's CPU loader
-# rejects every entry on some AVX-512 hosts (jax-ml/jax#38445): there a read is a miss followed by the
-# compile, so the cache is used only where a probe at the start reads an entry back.
+# directory of this run's own (`jaxgear.placement.compile_cache`, which uses it only where this host reads
+# an entry back: jax-ml/jax#38445) lets each later compile of the same program be a read. The user's own
+# cache folder is never touched: where the run's cache is off, so is the commands'.
 _CACHE = {"dir": None, "hits": 0, "saved_s": 0.0, "compile_s": 0.0, "requests": 0}
-_MIN_COMPILE_S = 0.3  # programs that compile faster are cheaper to compile again than to write and read
 
 
 def _on_event(event, **kwargs):
@@ -70,43 +69,21 @@ jax.monitoring.register_event_listener(_on_event)
 jax.monitoring.register_event_duration_secs_listener(_on_duration)
 
 
-def _cache_reads_back(directory: str) -> bool:
-    """Write one program into the cache, drop it from memory, compile it again: True if that was a hit."""
-    import jax.numpy as jnp
-
-    def _jaxgear_cache_probe(x):
-        for _ in range(40):
-            x = jnp.sin(x) @ x
-        return x
-
-    hits = _CACHE["hits"]
-    for _ in range(2):
-        jax.jit(_jaxgear_cache_probe)(jnp.ones((9, 9))).block_until_ready()
-        jax.clear_caches()
-    return _CACHE["hits"] > hits
-
-
 def _start_cache() -> None:
-    if os.environ.get("JAXGEAR_TEST_CACHE", "1") == "0":
-        return
+    from jaxgear.placement import compile_cache
+
     if os.environ.get("JAXGEAR_TEST_CHILD"):  # a devices(n) child: its parent's cache (from the environment)
         return
+    os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
     directory = tempfile.mkdtemp(prefix="jaxgear-tests-xla-cache-")
-    jax.config.update("jax_compilation_cache_dir", directory)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    if not _cache_reads_back(directory):
-        from jax._src import compilation_cache
-
-        jax.config.update("jax_compilation_cache_dir", None)
-        compilation_cache.reset_cache()  # JAX opens the cache once: without this it would go on writing
+    if os.environ.get("JAXGEAR_TEST_CACHE", "1") == "0" or compile_cache.enable(directory) is None:
         shutil.rmtree(directory, ignore_errors=True)
+        os.environ["JAXGEAR_CACHE"] = "0"  # the commands the tests run: no cache either (never the user's folder)
         return
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", _MIN_COMPILE_S)
     _CACHE.update(dir=directory, hits=0, saved_s=0.0, compile_s=0.0, requests=0)
     # the jaxgear commands the tests start inherit it (JAX reads these at start-up)
     os.environ["JAX_COMPILATION_CACHE_DIR"] = directory
-    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = str(_MIN_COMPILE_S)
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = str(compile_cache.MIN_COMPILE_S)
 
 
 _start_cache()

@@ -73,6 +73,7 @@ def setup(
     num_processes: Optional[int] = typer.Option(None, "--num-processes", help="Distributed: how many processes."),
     process_id: Optional[int] = typer.Option(None, "--process-id", help="Distributed: this process's index, 0 .. N-1."),
     wait_timeout: Optional[float] = typer.Option(None, "--wait-timeout", help="Distributed: seconds to wait for the other processes, to join (default 300) and at each gather (default a day)."),
+    no_cache: bool = typer.Option(False, "--no-cache", help="Compile every program anew: no persistent compilation cache (also JAXGEAR_CACHE=0). By default compiled programs are kept per CPU in ~/.cache/jaxgear/xla (JAXGEAR_CACHE_DIR to move it)."),
 ):
     """Placement of the work, before any command computes (see docs/performance.md)."""
     from jaxgear import placement
@@ -87,6 +88,10 @@ def setup(
             sys.stdout = open(os.devnull, "w")
     elif wait_timeout is not None:
         raise ParameterError("--wait-timeout is for a distributed run: give it with --distributed or --coordinator")
+    if not no_cache:  # after the placement: its probe compiles, which starts the XLA backend
+        from jaxgear.placement import compile_cache
+
+        compile_cache.enable()
 
 
 def _leader() -> bool:

@@ -5,7 +5,7 @@ Every refusal here comes before any compile: the study a command would run is re
 fails the test if it is ever called.
 """
 
-import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -106,31 +106,10 @@ def test_a_speed_that_overflows_the_step_count_is_refused_by_its_own_option(args
     assert "steps =" not in err  # the user's value is named, not the count it made
 
 
-UEDA = textwrap.dedent('''
-    import equinox as eqx
-    import jax.numpy as jnp
-    import jaxgear as jg
-
-
-    class UedaParams(jg.ParameterSet):
-        damping: float = jg.number(0.05, "-", "damping coefficient k", "nonnegative")
-        forcing: float = jg.number(7.5, "-", "forcing amplitude B", "finite")
-
-
-    class Ueda(jg.Model):
-        params: UedaParams = eqx.field(default_factory=UedaParams)
-        name = "ueda"
-        observables = ("x",)
-
-        def vector_field(self, t, y, p):
-            return jnp.stack([y[1], -p.damping * y[1] - y[0] ** 3 + p.forcing * jnp.cos(t)])
-
-        def initial_state(self, p):
-            return jnp.array([1.0, 0.0])
-
-        def period(self, p):
-            return 2 * jnp.pi
-    ''')
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+# a model file of the user's: Ueda's oscillator of examples/own_model.py, changed below by a subclass
+UEDA = (f"import sys\nsys.path.insert(0, {str(EXAMPLES)!r})\nimport equinox as eqx\nimport jax.numpy as jnp\n"
+        "import jaxgear as jg\nfrom own_model import Ueda, UedaParams\n")
 BROKEN = {
     "period": ("    def period(self, p):\n        return -1.0\n", "period() returns"),
     "period-nan": ("    def period(self, p):\n        return jnp.nan\n", "period() returns"),
