@@ -75,7 +75,7 @@ def targets(compare, fig11, cost, devices=None, width=None, figures=None):
 
 
 def markdown(compare, fig11, goals, meta):
-    """The README's performance tables, from this run's figures."""
+    """The performance tables of docs/performance.md (The latest `make bench`), from this run's figures."""
     lines = [f"Measured on {meta.get('cpu_line', meta.get('cpu'))}, {meta['date']}.", "",
              "| method (same work, one process) | points/s | RHS evaluations/s | GFLOP/s | % of peak | jaxgear is |",
              "|---|---|---|---|---|---|"]
@@ -137,7 +137,7 @@ def main():
     for g in goals:
         print(f"{g['what']:<62} {g['measured']:9.2f} {g['target']:>8}  {'yes' if g['met'] else 'NO'}")
     if compare:
-        print("\nMarkdown (README):\n")
+        print("\nMarkdown (docs/performance.md, The latest `make bench`):\n")
         print(markdown(compare, fig11, goals, meta))
     path = RESULTS / "latest.json"
     path.write_text(json.dumps(latest, indent=1, default=float) + "\n")
