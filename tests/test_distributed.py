@@ -64,24 +64,14 @@ def _single(args, out, devices):
     return _load(out)
 
 
-@pytest.mark.parametrize("args", [SWEEP, INDEPENDENT, MAP], ids=["continuation", "independent", "chunked-map"])
-@pytest.mark.slow
-def test_two_processes_equal_one_process(tmp_path, args):
-    """2 processes x 1 device compute exactly what 1 process x 2 devices does (the same layout)."""
-    two = _distributed(args, tmp_path / "two.nc")
-    one = _single(args, tmp_path / "one.nc", 2)
+def _equal(two, one):
     assert two.attrs["n_points"] == one.attrs["n_points"] > 0
     for name in FIELDS:
         np.testing.assert_array_equal(two[name].values, one[name].values, err_msg=name)
     assert (two["regime"].values == one["regime"].values).all()
 
 
-@pytest.mark.parametrize("args", [SWEEP, INDEPENDENT], ids=["continuation", "independent"])
-@pytest.mark.slow
-def test_sharded_equals_unsharded(tmp_path, args):
-    """2 devices against 1: other batch layouts, the same numbers to 1e-12 where the motion is regular."""
-    two = _single(args, tmp_path / "two.nc", 2)
-    one = _single(args, tmp_path / "one.nc", 1)
+def _close_where_regular(two, one):
     regular = np.asarray(one["mle"].values < 0) & np.asarray(two["mle"].values < 0)
     assert regular.sum() >= 6
     for name in FIELDS:
@@ -90,6 +80,23 @@ def test_sharded_equals_unsharded(tmp_path, args):
         mask = np.broadcast_to(mask, a.shape)
         scale = max(1.0, float(np.nanmax(np.abs(b[mask]))))
         assert np.nanmax(np.abs(a[mask] - b[mask])) <= 1e-12 * scale, name
+
+
+@pytest.mark.parametrize("args", [SWEEP, INDEPENDENT], ids=["continuation", "independent"])
+@pytest.mark.slow
+def test_two_processes_equal_one_process_and_sharded_equals_unsharded(tmp_path, args):
+    """2 processes x 1 device compute exactly what 1 process x 2 devices does (the same layout); 1 device
+    against 2 (other batch layouts): the same numbers to 1e-12 where the motion is regular. One run of
+    2 devices serves both comparisons."""
+    on_two_devices = _single(args, tmp_path / "two_devices.nc", 2)
+    _equal(_distributed(args, tmp_path / "two_processes.nc"), on_two_devices)
+    _close_where_regular(on_two_devices, _single(args, tmp_path / "one_device.nc", 1))
+
+
+@pytest.mark.slow
+def test_two_processes_equal_one_process_on_a_chunked_map(tmp_path):
+    """The same for `jaxgear map`, chunk by chunk through its store."""
+    _equal(_distributed(MAP, tmp_path / "two.nc"), _single(MAP, tmp_path / "one.nc", 2))
 
 
 @pytest.mark.slow
