@@ -57,11 +57,26 @@ def check_speeds(m: Model, speeds, option: str = "--rpm") -> None:
     if not bad.any():
         return
     unit = m.operating_units.get(m.speed_axis, "")
-    ref = float(getattr(m, m.speed_axis))  # the model's own speed, whose count is sound
-    lowest = ref * float(_steps_per_period(m, np.array([ref]))[0]) / MAX_STEPS_PER_PERIOD
     value = float(speeds[np.argmax(bad)])
+    lowest = _lowest_speed(m, speeds[~bad])
+    at_least = f"; give speeds of at least {lowest:.3g} {unit}" if lowest is not None else "; give a higher speed"
     raise ParameterError(f"{option} {value:g} is not allowed: at {value:g} {unit} one forcing period would take more "
-                         f"than {MAX_STEPS_PER_PERIOD:.0e} steps; give speeds of at least {lowest:.3g} {unit}")
+                         f"than {MAX_STEPS_PER_PERIOD:.0e} steps{at_least}")
+
+
+def _lowest_speed(m: Model, sound: np.ndarray) -> float | None:
+    """The speed below which a period takes more than MAX_STEPS_PER_PERIOD steps (steps per period ~ 1/speed),
+    from a speed whose count is sound: one of those given, else the model's default speed."""
+    import dataclasses
+
+    field = next((f for f in dataclasses.fields(m) if f.name == m.speed_axis), None)
+    default = field.default if field is not None and isinstance(field.default, (int, float)) else None
+    refs = [float(v) for v in sound] + ([float(default)] if default is not None else [])
+    for ref in refs:
+        n = float(_steps_per_period(m, np.array([ref]))[0])
+        if 1 <= n <= MAX_STEPS_PER_PERIOD:
+            return ref * n / MAX_STEPS_PER_PERIOD
+    return None
 
 
 def check_axes(m: Model, param: str | None, speeds_given: bool, values_option: str = "--values") -> None:
@@ -106,11 +121,13 @@ def check_optimise(m: Model, speeds, names, starts: int, max_evaluations: int, t
 
 
 def check_continuation(m: Model, axis: str, a: float, b: float, *, period: int, steps, transient, max_points: int,
-                       doubled: bool, sweep_points: int) -> int:
+                       doubled: bool, sweep_points: int) -> int | None:
     """Bound a branch's work; returns the steps per period the branch will use (the study's own rule)."""
+    if not (np.isfinite(a) and np.isfinite(b)) or a == b:
+        return None  # `follow_branch` refuses such a range, in its own words
     speed = axis == m.speed_axis
     if speed:
-        for value in (a, b):  # one at a time: a range A:A is `follow_branch`'s to refuse, in its words
+        for value in (a, b):
             check_speeds(m, value, "--values")
     if steps is None:
         lo, hi = sorted((a, b))

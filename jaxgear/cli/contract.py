@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import sys
 import traceback
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -36,11 +37,19 @@ def _is_own(m: Model) -> bool:
     return type(m) not in MODELS.values()
 
 
-def _array(value, method: str, what: str) -> np.ndarray:
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{method} returns {type(value).__name__}, not an array of numbers ({what})") from None
+def _array(value, method: str, what: str, *, state: bool = False) -> np.ndarray:
+    """`value` as a float64 array, or a one-line refusal naming `method`: an array (not a list or tuple), real,
+    finite; a state must be float64 already (the integrators carry it in float64)."""
+    if not hasattr(value, "shape") or not hasattr(value, "dtype"):
+        raise ParameterError(f"{method} returns {type(value).__name__}: it must return an array (jnp.array), "
+                             f"not a list, tuple or number ({what})")
+    kind = np.dtype(value.dtype).kind
+    if kind not in "fiub":
+        raise ParameterError(f"{method} returns {value.dtype} values: they must be real numbers ({what})")
+    if state and value.dtype != np.float64:
+        raise ParameterError(f"{method} returns {value.dtype} values: the state must be float64 "
+                             f"(jnp.asarray(..., dtype=float)) ({what})")
+    a = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(a)):
         raise ParameterError(f"{method} returns non-finite values at the operating point ({what})")
     return a
@@ -59,12 +68,22 @@ def check_contract(m: Model) -> None:
     if not _is_own(m):
         return
     where = f"model {type(m).__name__}"
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")  # the user's own arithmetic warnings: the refusal below says what is wrong
+        _check_members(m, where)
+
+
+def _check_members(m: Model, where: str) -> None:
     args = m.prepare(m.arrays())
-    T = np.asarray(m.period(args), dtype=float)
-    if T.shape != () or not (np.isfinite(T) and T > 0):
-        raise ParameterError(f"{where}: period() returns {T!r} at its operating point: it must be one finite number "
-                             "> 0 (the forcing period)")
-    y0 = _array(m.initial_state(args), f"{where}: initial_state()", "the state at t = 0")
+    period = m.period(args)
+    try:
+        T = np.asarray(period, dtype=float)
+    except (TypeError, ValueError):
+        T = None
+    if T is None or T.shape != () or not (np.isfinite(T) and T > 0):
+        raise ParameterError(f"{where}: period() returns {period!r} at its operating point: it must be one finite "
+                             "number > 0 (the forcing period)")
+    y0 = _array(m.initial_state(args), f"{where}: initial_state()", "the state at t = 0", state=True)
     if y0.ndim != 1 or y0.size == 0:
         raise ParameterError(f"{where}: initial_state() returns shape {y0.shape}: it must be a 1-D state vector")
     f = _array(m.vector_field(0.0, y0, args), f"{where}: vector_field()", "dy/dt at the initial state")
@@ -74,10 +93,20 @@ def check_contract(m: Model) -> None:
     names = m.observables
     if isinstance(names, str) or not names or not all(isinstance(n, str) and n for n in names):
         raise ParameterError(f"{where}: observables must be a tuple of one or more output names, got {names!r}")
+    twice = sorted({n for n in names if list(names).count(n) > 1})
+    if twice:
+        raise ParameterError(f"{where}: observable {twice[0]!r} is named twice: give each observable once")
     missing = [n for n in names if n not in m.outputs]
     if missing:
         raise ParameterError(f"{where}: observable {missing[0]!r} is not among its outputs {tuple(m.outputs)}")
-    values, rates = m.output_values(0.0, y0, args)
+    try:
+        values, rates = m.output_values(0.0, y0, args)
+    except (TypeError, ValueError) as err:
+        if user_error(err) is not None:
+            raise  # raised in the user's own lines: reported there, with its line
+        text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ParameterError(f"{where}: observe() does not give (values, rates) arrays of one entry per observable "
+                             f"at the initial state ({text})") from None
     for what, got in (("values", values), ("rates", rates)):
         out = _array(got, f"{where}: output_values()", f"the outputs' {what} at the initial state")
         if out.shape != (len(m.outputs),):

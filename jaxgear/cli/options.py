@@ -56,8 +56,13 @@ def config_depth(text: str) -> int:
             i = text.find("\n", i)
             i = n if i < 0 else i
         elif text.startswith('"""', i) or text.startswith("'''", i):
-            end = text.find(text[i:i + 3], i + 3)
-            i = n if end < 0 else end + 2
+            quote, i = text[i], i + 3
+            while i < n and not text.startswith(quote * 3, i):
+                i += 2 if quote == '"' and text[i] == "\\" else 1  # a basic string's escapes; a literal has none
+            i += 3
+            while i < n and text[i] == quote:  # up to two quotes of the string's own before its end
+                i += 1
+            i -= 1
         elif c == '"':
             i += 1
             while i < n and text[i] not in '"\n':

@@ -119,6 +119,16 @@ BROKEN = {
     "state-2d": ("    def initial_state(self, p):\n        return jnp.zeros((2, 2))\n", "must be a 1-D state vector"),
     "observables": ("    observables = 'x'\n", "observables must be a tuple of one or more output names"),
     "observe": ("    def observe(self, t, y, p):\n        return y, y\n", "output_values() gives values of shape (2,)"),
+    "state-list": ("    def initial_state(self, p):\n        return [1.0, 0.0]\n", "initial_state() returns list"),
+    "state-int": ("    def initial_state(self, p):\n        return jnp.array([1, 0])\n",
+                  "initial_state() returns int64 values: the state must be float64"),
+    "state-complex": ("    def initial_state(self, p):\n        return jnp.array([1.0 + 1j, 0.0])\n",
+                      "they must be real numbers"),
+    "field-tuple": ("    def vector_field(self, t, y, p):\n        return (y[1], -y[0])\n", "vector_field() returns tuple"),
+    "period-text": ("    def period(self, p):\n        return '2pi'\n", "period() returns '2pi'"),
+    "observables-twice": ("    observables = ('x', 'x')\n", "observable 'x' is named twice"),
+    "observe-lists": ("    def observe(self, t, y, p):\n        return [y[0]], [y[1]]\n",
+                      "observe() does not give (values, rates) arrays"),
     "raises": ("    def vector_field(self, t, y, p):\n        return undefined_name * y\n",
                "in your model, NameError: name 'undefined_name' is not defined (own.py, line {line})"),
 }
@@ -183,5 +193,7 @@ def test_a_config_nested_without_limit_is_refused_before_it_is_parsed(text, tmp_
 
 def test_the_nesting_count_skips_strings_and_comments():
     assert config_depth('a = "[[[[[[[[[["\nb = \'{{{{{{{{{\'\nc = """\n[[[[[[[[[[\n"""  # [[[[[[[[[[\n') == 0
+    assert config_depth('note = """x \\""" [[[[[[[[[[[[ """\nb = [1]') == 1  # an escaped quote inside
+    assert config_depth("note = \'\'\'x\'\'\'\'\nb = [[1]]") == 2  # a literal string ending in its own quote
     assert config_depth('a = "x\\"[[[["') == 0
     assert config_depth("[[t]]\nx = [[1], [2]]\ny = {a = {b = 1}}") == 2
