@@ -1,5 +1,6 @@
 """The persistent compilation cache of the command line: a second run reads what the first compiled, another CPU
-has another folder, a damaged entry costs only a compile, `--no-cache` compiles anew, the folder stays bounded."""
+has another folder, a damaged entry costs only a compile, `--no-cache` and JAXGEAR_CACHE=0 compile anew, the folder
+stays bounded."""
 
 import os
 import subprocess
@@ -26,9 +27,9 @@ SIMULATE = ["simulate", "--model", "gear_pair", "--set", "frequency=0.85", "--tr
             "16", "--overwrite"]
 
 
-def _command(args, cache, tmp_path):
+def _command(args, cache, tmp_path, **more):
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE") and k != "JAXGEAR_CACHE"}
-    env.update(JAXGEAR_CACHE_DIR=str(cache), JAX_PLATFORMS="cpu")
+    env.update(JAXGEAR_CACHE_DIR=str(cache), JAX_PLATFORMS="cpu", **more)
     done = subprocess.run([sys.executable, "-c", DRIVER, *args], capture_output=True, text=True, env=env,
                           cwd=tmp_path, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
@@ -62,6 +63,10 @@ def test_a_second_run_reads_what_the_first_compiled_and_damage_costs_only_a_comp
     before = {p: p.stat().st_mtime_ns for p in _entries(cache)}
     hits, _ = _command(["--no-cache", *SIMULATE, "--out", "d.nc"], cache, tmp_path)
     assert hits == 0 and {p: p.stat().st_mtime_ns for p in _entries(cache)} == before  # nothing read or written
+    # JAXGEAR_CACHE=0 likewise, even where JAX's own variable names a folder
+    hits, _ = _command([*SIMULATE, "--out", "e.nc"], cache, tmp_path, JAXGEAR_CACHE="off",
+                       JAX_COMPILATION_CACHE_DIR=str(folder))
+    assert hits == 0 and {p: p.stat().st_mtime_ns for p in _entries(cache)} == before
 
 
 def test_another_cpu_or_jax_has_another_folder(monkeypatch, tmp_path):
@@ -77,8 +82,12 @@ def test_another_cpu_or_jax_has_another_folder(monkeypatch, tmp_path):
 
 
 def test_the_switch_and_the_bound(monkeypatch, tmp_path):
-    monkeypatch.setenv("JAXGEAR_CACHE", "0")
-    assert compile_cache.disabled() and compile_cache.enable(tmp_path / "x") is None and not (tmp_path / "x").exists()
+    for value in ("0", "off", " OFF ", "no", "false", "disable"):
+        monkeypatch.setenv("JAXGEAR_CACHE", value)
+        assert compile_cache.disabled(), value
+    for value in ("1", "on", "yes", ""):
+        monkeypatch.setenv("JAXGEAR_CACHE", value)
+        assert not compile_cache.disabled(), value
     for i, age in enumerate([300, 200, 100, 0]):  # four entries of 1 kB, the first the least recently used
         entry = tmp_path / f"k{i}-cache"
         entry.write_bytes(b"x" * 1000)

@@ -25,7 +25,7 @@ from jaxgear.cli.options import (MAX_AXIS_POINTS, ConfigOpt, GearOpt, ModelOpt, 
                                  SetOpt, StepsOpt, StrictOpt, TransientOpt, ValuesOpt, check_image, load_model,
                                  load_params, parse_axis)
 from jaxgear import progress as reporting
-from jaxgear.cli.contract import user_error
+from jaxgear.cli.contract import first_line, user_error
 from jaxgear.cli.bounds import check_axes, check_continuation, check_optimise, check_sensitivity, check_speeds
 from jaxgear.io.files import OutputError, check_outputs, lock, release_all, write_atomic, written
 from jaxgear.io.provenance import set_command_line, version
@@ -88,9 +88,11 @@ def setup(
             sys.stdout = open(os.devnull, "w")
     elif wait_timeout is not None:
         raise ParameterError("--wait-timeout is for a distributed run: give it with --distributed or --coordinator")
-    if not no_cache:  # after the placement: its probe compiles, which starts the XLA backend
-        from jaxgear.placement import compile_cache
+    from jaxgear.placement import compile_cache
 
+    if no_cache:
+        compile_cache.disable()
+    else:  # after the placement: its probe compiles, which starts the XLA backend
         compile_cache.enable()
 
 
@@ -742,6 +744,12 @@ def _command(argv: list[str] | None) -> int:
     except ParameterError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
+    except SystemExit as e:  # sys.exit() inside a user's model while a command runs: theirs
+        where = user_error(e)
+        if where is None:
+            raise
+        print(f"error: in your model, {where}", file=sys.stderr)
+        return EXIT_USAGE
     except Exception as e:
         where = user_error(e)  # raised inside the user's own model file: theirs, at its line
         if where is not None:
@@ -761,7 +769,7 @@ def _other_error(e: Exception) -> int:
         return EXIT_USAGE
     if os.environ.get("JAXGEAR_TRACEBACK"):  # a bug, not the user's mistake: still one line unless asked
         raise e
-    message = str(e).strip().splitlines()[0] if str(e).strip() else ""
+    message = first_line(e)
     print(f"error: internal error {type(e).__name__}: {message} (please report it; JAXGEAR_TRACEBACK=1 shows "
           "the traceback)", file=sys.stderr)
     return 1

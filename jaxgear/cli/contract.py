@@ -18,6 +18,7 @@ observables), is reported as the user's: the file, the line, and the exception's
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import traceback
 import warnings
@@ -28,7 +29,7 @@ import numpy as np
 from jaxgear.models import MODELS, Model
 from jaxgear.params import ParameterError
 
-__all__ = ["check_class", "check_contract", "user_error", "USER_MODULE_PREFIX"]
+__all__ = ["check_class", "check_contract", "first_line", "user_error", "USER_MODULE_PREFIX"]
 
 USER_MODULE_PREFIX = "jaxgear_user_model_"  # the module name `jaxgear.models` gives a loaded model file
 
@@ -57,10 +58,16 @@ def _array(value, method: str, what: str, *, state: bool = False) -> np.ndarray:
 
 def check_class(cls: type[Model]) -> None:
     """Refuse a model class of one's own that leaves a method of the contract undefined, naming it."""
+    if cls in MODELS.values():
+        return
     missing = sorted(getattr(cls, "__abstractmethods__", ()))
-    if missing and cls not in MODELS.values():
+    if missing:
         raise ParameterError(f"model {cls.__name__} does not define {missing[0]}: a Model must define vector_field, "
                              "initial_state, period and observables (docs/models.md)")
+    field = getattr(cls, "__dataclass_fields__", {}).get("params")
+    if field is None or field.default_factory is dataclasses.MISSING:
+        raise ParameterError(f"model {cls.__name__} has no parameters with defaults: declare them as "
+                             f"`params: MyParams = eqx.field(default_factory=MyParams)` (docs/models.md)")
 
 
 def check_contract(m: Model) -> None:
@@ -104,7 +111,7 @@ def _check_members(m: Model, where: str) -> None:
     except (TypeError, ValueError) as err:
         if user_error(err) is not None:
             raise  # raised in the user's own lines: reported there, with its line
-        text = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        text = first_line(err) or type(err).__name__
         raise ParameterError(f"{where}: observe() does not give (values, rates) arrays of one entry per observable "
                              f"at the initial state ({text})") from None
     for what, got in (("values", values), ("rates", rates)):
@@ -120,6 +127,15 @@ def _user_files() -> set[str]:
             if name.startswith(USER_MODULE_PREFIX) and getattr(mod, "__file__", None)}
 
 
+def first_line(err: BaseException) -> str:
+    """The exception's message, first line; its type's name where its `__str__` fails (a user's exception may)."""
+    try:
+        text = str(err).strip()
+    except Exception:
+        return f"(an unprintable {type(err).__name__})"
+    return text.splitlines()[0] if text else ""
+
+
 def user_error(err: BaseException) -> str | None:
     """'Type: message (file, line N)' when `err` was raised inside a loaded model file of the user's, else None."""
     files = _user_files()
@@ -132,7 +148,7 @@ def user_error(err: BaseException) -> str | None:
         for frame in traceback.extract_tb(err.__traceback__):
             if str(Path(frame.filename).resolve()) in files:
                 where = (frame.filename, frame.lineno)  # the innermost frame in the user's file
-        text = str(err).strip().splitlines()[0] if str(err).strip() else ""
+        text = first_line(err)
     if where is None:
         return None
     return f"{type(err).__name__}{': ' + text if text else ''} ({Path(where[0]).name}, line {where[1]})"

@@ -83,6 +83,8 @@ def _check_config(config: Path) -> None:
     """A parameter file nested deeper than any parameter set is refused in one line (its size: `from_toml`)."""
     from jaxgear.params import MAX_CONFIG_BYTES
 
+    if not Path(config).is_file():
+        return  # a folder, a pipe, a device or nothing: `from_toml` refuses it without reading
     try:
         with open(config, "rb") as handle:
             raw = handle.read(MAX_CONFIG_BYTES + 1)

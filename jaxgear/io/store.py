@@ -211,6 +211,11 @@ def _attributes(store: Path) -> dict:
     return json.loads(json.dumps(attributes, sort_keys=True, default=str))  # as JSON reads them back
 
 
+def _printable(name: str) -> str:
+    """A name as written, or quoted where it holds what would break a one-line message (a newline)."""
+    return name if name.isprintable() else repr(name)
+
+
 def _attribute_changes(store: Path, record: dict) -> str | None:
     """Which attribute differs from the one the store was laid out with (None: none), named."""
     try:
@@ -222,14 +227,15 @@ def _attribute_changes(store: Path, record: dict) -> str | None:
         return "its record of the attributes is missing"
     for owner in sorted(set(laid) | set(now)):
         a, b = laid.get(owner, {}), now.get(owner, {})
-        where = "the store's" if owner == "" else f"{owner}'s"
+        where = "the store's" if owner == "" else f"{_printable(owner)}'s"
         for key in sorted(set(a) | set(b)):
+            name = _printable(key)
             if key not in b:
-                return f"{where} attribute {key} was removed"
+                return f"{where} attribute {name} was removed"
             if key not in a:
-                return f"{where} attribute {key} was added"
+                return f"{where} attribute {name} was added"
             if json.dumps(a[key], sort_keys=True) != json.dumps(b[key], sort_keys=True):
-                return f"{where} attribute {key} is {str(b[key])[:40]!r} (laid out as {str(a[key])[:40]!r})"
+                return f"{where} attribute {name} is {str(b[key])[:40]!r} (laid out as {str(a[key])[:40]!r})"
     return None
 
 

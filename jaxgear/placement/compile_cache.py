@@ -18,10 +18,12 @@ compile. Where it lives and when it is used:
   least recently used entries are deleted down to 80 % of that (`trim`); programs that compile in under ``MIN_COMPILE_S``
   are not written (cheaper to compile again than to read).
 * **Damage costs a compile.** An entry that cannot be read (a truncated or garbled file) is a
-  miss: JAX compiles the program again and writes a good entry (``jax_raise_persistent_cache_errors``
-  stays off, its warning is silenced).
-* **Off.** ``jaxgear --no-cache`` or ``JAXGEAR_CACHE=0``; a cache folder already chosen through
-  JAX's own ``JAX_COMPILATION_CACHE_DIR`` is used as it is (the test suite's per-run cache).
+  miss: JAX compiles the program again (``jax_raise_persistent_cache_errors`` stays off, its
+  warning is silenced). JAX does not replace an entry that exists, so a damaged one costs that
+  compile at every run until it is trimmed or the folder is deleted.
+* **Off.** ``jaxgear --no-cache`` or ``JAXGEAR_CACHE=0`` (also ``off``, ``no``, ``false``,
+  ``disable``), even where JAX's own ``JAX_COMPILATION_CACHE_DIR`` names a folder; otherwise a
+  folder chosen that way is used as it is (the test suite's per-run cache).
 
 The cache changes no number: a read program is the same executable as the compiled one.
 """
@@ -36,7 +38,7 @@ import warnings
 from pathlib import Path
 
 __all__ = ["MAX_BYTES", "MIN_COMPILE_S", "cpu_identity", "cpu_key", "default_dir", "disabled", "enable",
-           "reads_back", "active_dir", "trim"]
+           "reads_back", "active_dir", "trim", "disable"]
 
 MAX_BYTES = 2 * 10**9
 MIN_COMPILE_S = 0.3
@@ -79,7 +81,14 @@ def default_dir(identity: dict | None = None) -> Path:
 
 
 def disabled() -> bool:
-    return os.environ.get("JAXGEAR_CACHE", "1").strip().lower() in ("0", "off", "no", "false")
+    return os.environ.get("JAXGEAR_CACHE", "1").strip().lower() in ("0", "off", "no", "n", "false", "disable",
+                                                                    "disabled", "none")
+
+
+def disable() -> None:
+    """No persistent compilation cache in this process, whatever JAX's environment chose."""
+    if active_dir() is not None:
+        _use(None)
 
 
 def active_dir() -> str | None:
@@ -164,10 +173,11 @@ def enable(directory: str | Path | None = None) -> str | None:
     """
     import jax
 
+    if disabled():
+        disable()
+        return None
     if active_dir() is not None and directory is None:
         return active_dir()
-    if disabled():
-        return None
     folder = Path(directory) if directory is not None else default_dir()
     try:
         folder.mkdir(parents=True, exist_ok=True)

@@ -156,6 +156,39 @@ def test_a_model_without_the_contracts_methods_is_refused_naming_one(tmp_path, m
     assert "model Bare does not define initial_state" in err
 
 
+def test_a_model_without_parameters_is_refused(tmp_path, monkeypatch, no_work, capsys):
+    (tmp_path / "own.py").write_text(UEDA + "\n\nclass NoParams(jg.Model):\n    observables = ('x',)\n"
+                                     "    def vector_field(self, t, y, p):\n        return y\n"
+                                     "    def initial_state(self, p):\n        return jnp.zeros(2)\n"
+                                     "    def period(self, p):\n        return 1.0\n")
+    monkeypatch.chdir(tmp_path)
+    assert "has no parameters with defaults" in _refused(["simulate", "--model", "own.py:NoParams", "--out", "s.nc"],
+                                                         capsys)
+
+
+@pytest.mark.parametrize("raising, message", [
+    ("raise SystemExit(5)", "in your model, SystemExit: 5"),
+    ("raise Unprintable()", "in your model, Unprintable: (an unprintable Unprintable)"),
+], ids=["sys-exit", "unprintable"])
+def test_what_the_users_code_raises_when_traced_is_one_line_of_theirs(raising, message, tmp_path, monkeypatch, capsys):
+    body = ("class Unprintable(Exception):\n    def __str__(self):\n        raise RuntimeError('no words')\n\n\n"
+            "class Late(Ueda):\n    def vector_field(self, t, y, p):\n        if not isinstance(y, np.ndarray):\n"
+            f"            {raising}\n        return Ueda.vector_field(self, t, y, p)\n")
+    (tmp_path / "own.py").write_text(UEDA + "import numpy as np\n\n\n" + body)
+    monkeypatch.chdir(tmp_path)
+    err = _refused(["simulate", "--model", "own.py:Late", "--transient-periods", "2", "--periods", "2", "--steps", "64",
+                    "--out", "s.nc"], capsys)
+    assert message in err, err
+
+
+def test_a_config_that_is_a_pipe_is_refused_not_waited_on(tmp_path, capsys):
+    import os
+
+    os.mkfifo(tmp_path / "p.toml")
+    err = _refused(["params", "--config", str(tmp_path / "p.toml")], capsys)
+    assert "p.toml" in err
+
+
 def test_an_error_at_import_names_the_file_and_line(tmp_path, monkeypatch, capsys):
     (tmp_path / "own.py").write_text("x = 1\n\nraise RuntimeError('half written')\n")
     monkeypatch.chdir(tmp_path)

@@ -235,13 +235,15 @@ def _edit_attributes(path, **changes):
     (lambda store: _edit_attributes(store / "mle", long_name="something"), "mle's attribute long_name was added"),
     (lambda store: _edit_attributes(store / "mle", units=None), "mle's attribute units was removed"),
     (lambda store: _edit_attributes(store, gear=1), "the store's attribute gear is '1' (laid out as '2')"),
-], ids=["array-units", "array-added", "array-removed", "group"])
+    (lambda store: _edit_attributes(store, **{"evil\nsecond line": 1}), "the store's attribute 'evil\\nsecond line' was added"),
+], ids=["array-units", "array-added", "array-removed", "group", "newline-in-a-name"])
 def test_a_store_whose_attributes_were_edited_is_refused_never_merged(tmp_path, edit, message):
     """Every attribute that would reach the result (the group's, each array's) is as the store was laid out."""
     out, store = interrupted(tmp_path)
     edit(store)
-    with pytest.raises(ParameterError, match=re.escape(message)):
+    with pytest.raises(ParameterError, match=re.escape(message)) as refused:
         resume(out)
+    assert "\n" not in str(refused.value)  # one line
     assert not out.exists() and store.exists()
 
 
