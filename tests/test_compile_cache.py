@@ -43,6 +43,7 @@ def _entries(cache):
     return sorted(p for p in cache.rglob("*-cache"))
 
 
+@pytest.mark.slow
 def test_a_second_run_reads_what_the_first_compiled_and_damage_costs_only_a_compile(tmp_path):
     cache = tmp_path / "cache"
     _command([*SIMULATE, "--out", "a.nc"], cache, tmp_path)
