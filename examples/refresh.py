@@ -131,9 +131,6 @@ def figures_shown() -> dict[str, Study]:
     return shown
 
 
-_ENV: dict = {}  # the studies' environment: this one with the compilation cache chosen once (`main`)
-
-
 def _with_cache(argv: list[str]) -> dict:
     """The user's compilation cache for every study (`jaxgear.placement.compile_cache`): each compile paid once
     across the studies and across refreshes; `--no-cache` or JAXGEAR_CACHE=0: none."""
@@ -151,13 +148,13 @@ def _with_cache(argv: list[str]) -> dict:
     return env
 
 
-def _run(study: Study) -> None:
+def _run(study: Study, env: dict) -> None:
     program, *args = study.command
     argv = [sys.executable, "-m", "jaxgear", *args] if program == "jaxgear" else [sys.executable, str(ROOT / program), *args]
     started = time.perf_counter()
     print(f"== {study.name}: {' '.join(study.command)} (about {study.minutes:g} min on 2 cores)", flush=True)
     (ROOT / RES).mkdir(parents=True, exist_ok=True)
-    done = subprocess.run(argv, cwd=ROOT, env=_ENV or None)
+    done = subprocess.run(argv, cwd=ROOT, env=env)
     if done.returncode != 0:
         raise SystemExit(f"error: study {study.name} failed (exit {done.returncode}): {' '.join(study.command)}")
     for made, copy in study.figures.items():
@@ -187,7 +184,7 @@ def main(argv: list[str]) -> int:
           f"{'; '.join(f'{k}: {v[0]}' for k, v in page_why.items()) or ('after the reruns' if todo else 'current')}")
     if listing:
         return 0
-    _ENV.update(_with_cache(argv))
+    env = _with_cache(argv)  # the studies' environment: the compilation cache chosen once
     todo.sort(key=lambda item: item[0].minutes)  # the cheapest first: a study that fails shows it early
     total = sum(s.minutes for s, _ in todo)
     if todo:
@@ -196,9 +193,9 @@ def main(argv: list[str]) -> int:
         if not s.stale():  # made current meanwhile (by a refresh running beside this one)
             print(f"== {s.name}: current now, not rerun", flush=True)
             continue
-        _run(s)
+        _run(s, env)
     if (todo or page_why) and "--no-page" not in argv:
-        _run(PAGE)
+        _run(PAGE, env)
     return 0
 
 
