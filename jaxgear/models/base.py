@@ -94,6 +94,15 @@ class Model(eqx.Module):
     def observables(self) -> tuple[str, ...]:
         """Names of the dimensionless observables (sampled on the section, classified, PPV/RMS)."""
 
+    def observable_meaning(self, name: str) -> tuple[str, float | None, str]:
+        """What the dimensionless observable `name` is: (text, scale, unit), observable = quantity / scale.
+
+        The text names the quantity and its normalisation for axes, long names and printed lines
+        (e.g. "x_m2 / s (s = 40 um, half backlash)"); `scale` in `unit` turns the observable back
+        into the physical quantity (None where the observable is a pure number of the model's own).
+        """
+        return f"observable {name}", None, "1"
+
     @property
     def extra_outputs(self) -> tuple[str, ...]:
         """Names of further outputs (`extras`) whose moments the objectives use."""

@@ -139,6 +139,12 @@ class GearPair(Model):
     def observables(self) -> tuple[str, ...]:
         return ("X",)
 
+    def observable_meaning(self, name: str) -> tuple[str, float | None, str]:
+        """X = x / b: the dimensionless transmission error over the half backlash (the model is dimensionless)."""
+        if name != "X":
+            raise ParameterError(f"observable {name!r} is not the gear pair's (X)")
+        return "x / b (b: half backlash)", None, "1"
+
     @property
     def coordinates(self) -> tuple[str, ...]:
         return ("x",)

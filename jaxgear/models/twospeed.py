@@ -633,6 +633,13 @@ class TwoSpeed(Model):
     def observables(self) -> tuple[str, ...]:
         return (f"Xm{self.gear}", "Xm0")
 
+    def observable_meaning(self, name: str) -> tuple[str, float | None, str]:
+        """Xm<j> = x_mj / s: the mesh deflection along the line of action over the half backlash s."""
+        if name not in self.observables:
+            raise ParameterError(f"observable {name!r} is not one of {', '.join(self.observables)} (gear {self.gear})")
+        s = float(self.params.backlash)
+        return f"x_m{name[2:]} / s (s = {s * 1e6:.4g} um, half backlash)", s, "m"
+
     @property
     def extra_outputs(self) -> tuple[str, ...]:
         return tuple(f"acc_{a}_{b}" for b in BODY_NAMES for a in AXES)
