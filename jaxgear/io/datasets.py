@@ -19,8 +19,20 @@ from jaxgear.models.synchronized import Schedule
 from jaxgear.params import Params, attribute_value
 from jaxgear.studies.shift import ShiftResult
 from jaxgear.studies.simulation import STATUS, Simulation
+from jaxgear.studies.sweep.dataset import observable_attrs, observable_meaning
 
 __all__ = ["simulation_dataset", "shift_dataset"]
+
+MEASURE_WORDS = {"ppv": "PPV", "rms": "RMS (mean included)", "rms_ac": "RMS about the mean"}
+
+
+def _measure_of(objective: str, observables) -> tuple[str | None, str | None]:
+    """('ppv' | 'rms' | 'rms_ac', observable) of an objective of an observable, else (None, None)."""
+    for kind in sorted(MEASURE_WORDS, key=len, reverse=True):  # rms_ac_ before rms_
+        rest = objective[len(kind) + 1:] if objective.startswith(kind + "_") else None
+        if rest in observables:
+            return kind, rest
+    return None, None
 
 
 def simulation_dataset(sim: Simulation, **settings) -> xr.Dataset:
@@ -43,16 +55,31 @@ def simulation_dataset(sim: Simulation, **settings) -> xr.Dataset:
         "state": ("state", np.array(state_names), {"long_name": "state component (coordinates, then rates)"}),
     }
     data = {}
+    meanings = {name: observable_meaning(model, name) for name in names}
     for j, name in enumerate(names):
-        data[name] = ("time", X[:, j], {"units": "1", "long_name": f"observable {name}"})
-        data[name + "_dot"] = ("time", Xdot[:, j], {"units": "1", "long_name": f"rate of {name}"})
-        data["poincare_" + name] = ("period", PX[:, j], {"units": "1", "long_name": f"{name} at t_k"})
-        data["poincare_" + name + "_dot"] = ("period", PXdot[:, j], {"units": "1", "long_name": f"{name}_dot at t_k"})
-        data["spectrum_" + name] = ("order", amps[:, j], {"units": "1", "long_name": f"amplitude spectrum of {name}"})
+        meaning = meanings[name]
+        data[name] = ("time", X[:, j], observable_attrs(meaning, "{}"))
+        data[name + "_dot"] = ("time", Xdot[:, j], observable_attrs(meaning, "rate of {}", scaled=False))
+        data["poincare_" + name] = ("period", PX[:, j], observable_attrs(meaning, "{} at t_k"))
+        data["poincare_" + name + "_dot"] = ("period", PXdot[:, j],
+                                             observable_attrs(meaning, "rate of {} at t_k", scaled=False))
+        data["spectrum_" + name] = ("order", amps[:, j], observable_attrs(meaning, "amplitude spectrum of {}"))
+    physical = {}
     for objective in model.objective_names():
         value = float(model.objective(objective, sim.moments, sim.arrays)) if ok else np.nan
-        data[objective] = ((), value, {"units": model.objective_unit(objective),
-                                       "long_name": f"{objective} over the record"})
+        kind, name = _measure_of(objective, names)
+        if name is None:
+            data[objective] = ((), value, {"units": model.objective_unit(objective),
+                                           "long_name": f"{objective} over the record"})
+            continue
+        meaning = meanings[name]
+        data[objective] = ((), value, observable_attrs(meaning, MEASURE_WORDS[kind] + " of {} over the record"))
+        text, scale, unit = meaning
+        if scale is not None and str(unit).isidentifier():  # the same number in metres, beside it
+            physical[f"{objective}_{unit}"] = ((), value * scale, {
+                "units": str(unit), "long_name": f"{MEASURE_WORDS[kind]} of {text.split(' / ')[0]} over the record "
+                                                 f"({objective} x {scale:g} {unit})"})
+    data.update(physical)
     y = np.asarray(sim.y)
     coordinates = model.coordinates
     if coordinates is not None:

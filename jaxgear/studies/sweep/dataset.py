@@ -5,6 +5,17 @@ the axes a sweep does not have (one direction, no parameter, no speed axis) and 
 `direction`, the parameter, the speed axis, `member`, `sample`. Regimes come from the Poincare
 samples (`jaxgear.analysis.classify`), refined to 'chaotic' by the maximal exponent when it was
 propagated; failed points are NaN with status 'diverged', the others untouched.
+
+Units: every observable is a pure number (`units: "1"`) whose meaning the model states
+(`Model.observable_meaning`): its variables and the ones derived from it say it in their
+`long_name` ("PPV of x_m2 / s (s = 40 um, half backlash)") and in `meaning` (the text alone,
+for figures); where the model gives a physical scale, `physical_scale` and `physical_units`
+say that value x physical_scale is the quantity in physical_units (the deflection in m). This is
+deliberately not CF's `scale_factor`, which readers would apply on reading.
+
+Band summaries (`band_summaries`): a sweep over (parameter x speed) also holds, per parameter
+value, the mean over the speed band of each PPV/RMS (`band_mean_<name>`), the chaotic fraction
+of the band (with exponents) and the points counted (`band_points`), failed points left out.
 """
 
 from __future__ import annotations
@@ -16,9 +27,96 @@ from jaxgear.analysis import classify
 from jaxgear.models import Model
 from jaxgear.studies.sweep.grid import Grid
 
-__all__ = ["sweep_dataset", "AXIS_NAMES"]
+__all__ = ["sweep_dataset", "band_summaries", "observable_meaning", "observable_attrs", "AXIS_NAMES"]
 
 AXIS_NAMES = {"rpm": "input (pinion) speed"}
+_UNIT_WORDS = {"rev/min": "rpm"}
+
+
+def observable_meaning(model: Model, name: str, param: str | None = None, values=None) -> tuple[str, float | None, str]:
+    """`model.observable_meaning(name)` as it holds over a sweep of `param` over `values`.
+
+    Where the swept parameter changes the meaning (a sweep of the twospeed model's backlash
+    changes s), the text keeps the quantity and says that its scale varies, and no scale is given.
+    """
+    text, scale, unit = model.observable_meaning(name)
+    scale = None if scale is None else float(scale)
+    if param is not None and values is not None and np.size(values):
+        v = np.ravel(np.asarray(values, dtype=float))
+        for value in dict.fromkeys((float(v[0]), float(v[-1]))):
+            try:
+                other_text, other_scale, other_unit = model.replace(**{param: value}).observable_meaning(name)
+            except Exception:  # a value the model cannot take alone here: the sweep's meaning is the model's
+                continue
+            other_scale = None if other_scale is None else float(other_scale)
+            if (other_text, other_scale, other_unit) != (text, scale, unit):
+                return f"{text.split(' (')[0]} (its scale varies with {param})", None, unit
+    return text, scale, unit
+
+
+def observable_attrs(meaning: tuple[str, float | None, str], long_name: str, *, scaled: bool = True) -> dict:
+    """Attributes of a variable of an observable: `long_name` (`long_name` with "{}" replaced by the meaning's
+    text), `units` "1", `meaning` and, where `scaled` and the meaning has a scale, `physical_scale` and
+    `physical_units` (value x physical_scale is the quantity in physical_units)."""
+    text, scale, unit = meaning
+    attrs = {"units": "1", "long_name": long_name.format(text), "meaning": text}
+    if scaled and scale is not None:
+        attrs["physical_scale"] = float(scale)
+        attrs["physical_units"] = str(unit)
+    return attrs
+
+
+def _band_text(ds: xr.Dataset, axis: str) -> str:
+    """'6000-10000 rpm': the speed band of `ds` (its end points and unit)."""
+    v = np.asarray(ds[axis].values, dtype=float)
+    unit = str(ds[axis].attrs.get("units", ""))
+    unit = _UNIT_WORDS.get(unit, unit)
+    if not unit or unit in ("1", "-"):
+        return f"{axis} = {v.min():g}-{v.max():g}"
+    return f"{v.min():g}-{v.max():g} {unit}"
+
+
+def band_summaries(ds: xr.Dataset) -> xr.Dataset:
+    """`ds` with per-parameter summaries over its speed band: `band_mean_<v>` for each `ppv_*`/`rms_*`
+    variable, `band_points` and (where the sweep has exponents) `chaotic_fraction`.
+
+    For a sweep over (parameter x speed), the speed axis having at least two speeds; any other
+    dataset is returned as it is. The band is the whole speed axis (and the members of an
+    ensemble). `band_mean_<v>`: the mean of the finite values over the band's points that did not
+    fail (`status` 'ok'); NaN where all failed. `band_points`: the points that did not fail.
+    `chaotic_fraction`: the share of those whose `regime` is 'chaotic' (NaN where none is left).
+    Works on a finished dataset (a merged chunked map too) and gives the same result when applied
+    again (the summaries are recomputed from the points).
+    """
+    param, axis = ds.attrs.get("param"), ds.attrs.get("speed_axis") or None
+    if not param or not axis or param not in ds.dims or axis not in ds.dims or ds.sizes[axis] < 2:
+        return ds
+    over = [d for d in (axis, "member") if d in ds.dims]
+    band = _band_text(ds, axis)
+    ok = ds["status"] == "ok" if "status" in ds else xr.ones_like(ds[f"ppv_{observable_names(ds)[0]}"], dtype=bool)
+    points = ok.sum(over)
+    out = ds.copy()
+    for name in [str(n) for n in ds.data_vars if str(n).startswith(("ppv_", "rms_")) and axis in ds[n].dims]:
+        var = ds[name]
+        good = ok & np.isfinite(var)
+        total = var.where(good, 0.0).sum(over)
+        count = good.sum(over)
+        mean = (total / count.where(count > 0)).astype(float)
+        attrs = {k: v for k, v in var.attrs.items() if k in ("units", "meaning", "physical_scale", "physical_units")}
+        attrs["long_name"] = f"mean over {band} of {var.attrs.get('long_name', name)}"
+        out[f"band_mean_{name}"] = mean.assign_attrs(attrs)
+    out["band_points"] = points.astype(np.int64).assign_attrs(
+        units="1", long_name=f"points over {band} that did not fail (those the band means and fraction count)")
+    if "mle" in ds and "regime" in ds:
+        chaotic = ((ds["regime"] == "chaotic") & ok).sum(over)
+        out["chaotic_fraction"] = (chaotic / points.where(points > 0)).astype(float).assign_attrs(
+            units="1", long_name=f"fraction of the points over {band} that are chaotic (of those that did not fail)")
+    return out
+
+
+def observable_names(ds: xr.Dataset) -> list[str]:
+    """The observables of a sweep's dataset (its `observables` attribute)."""
+    return [n for n in str(ds.attrs.get("observables", "")).split(",") if n]
 
 
 def sweep_dataset(model: Model, grid: Grid, param, res: dict, sweep, directions, n_record, elapsed,
@@ -55,11 +153,13 @@ def sweep_dataset(model: Model, grid: Grid, param, res: dict, sweep, directions,
         Pd = np.where(ok[..., None], res["poincare_rate"][..., j], np.nan)
         mx, mn = res["maximum"][..., j], res["minimum"][..., j]
         mean, ms = res["mean"][..., j], res["mean_square"][..., j]
-        data[name] = (dims + ["sample"], shape(P), {"units": "1", "long_name": f"{name} at the Poincare section"})
-        data[name + "_dot"] = (dims + ["sample"], shape(Pd), {"units": "1", "long_name": f"{name}_dot at the Poincare section"})
-        data["ppv_" + name] = (dims, shape(mask(mx - mn)), {"units": "1", "long_name": f"peak-to-peak {name}"})
-        data["rms_" + name] = (dims, shape(mask(np.sqrt(ms))), {"units": "1", "long_name": f"RMS of {name} (mean included)"})
-        data["mean_" + name] = (dims, shape(mask(mean)), {"units": "1", "long_name": f"mean of {name}"})
+        meaning = observable_meaning(model, name, param, values)
+        data[name] = (dims + ["sample"], shape(P), observable_attrs(meaning, "{} at the Poincare section"))
+        data[name + "_dot"] = (dims + ["sample"], shape(Pd),
+                               observable_attrs(meaning, "rate of {} at the Poincare section", scaled=False))
+        data["ppv_" + name] = (dims, shape(mask(mx - mn)), observable_attrs(meaning, "PPV of {}"))
+        data["rms_" + name] = (dims, shape(mask(np.sqrt(ms))), observable_attrs(meaning, "RMS (mean included) of {}"))
+        data["mean_" + name] = (dims, shape(mask(mean)), observable_attrs(meaning, "mean of {}"))
     # regimes from the Poincare samples of all observables
     Y = np.asarray(res["poincare"])
     flat_Y = Y.reshape((-1,) + Y.shape[-2:])
@@ -97,4 +197,4 @@ def sweep_dataset(model: Model, grid: Grid, param, res: dict, sweep, directions,
     if param is not None:
         attrs["param"] = param
     attrs.update(model.params.attributes())
-    return xr.Dataset(data, coords=coords, attrs=attrs)
+    return band_summaries(xr.Dataset(data, coords=coords, attrs=attrs))
