@@ -250,3 +250,32 @@ def test_cli_optimise_writes_history_and_figure(tmp_path, capsys):
     assert data["final"]["objective"] <= data["initial"]["objective"]
     assert [h["phase"] for h in data["history"][:3]] == ["scout"] * 3
     assert "evaluations" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_optimise_in_chaos_never_follows_a_meaningless_gradient(tmp_path, capsys):
+    """The new user's question at small settings: which bearing stiffness in 1e7..1e9 N/m minimises the RMS mesh
+    deflection over 6000-10000 rpm in 2nd gear. The band is chaotic there: no tangent gradient through chaos may
+    reach L-BFGS-B, every evaluation says its regimes, and the result is flagged (exit 3) and no worse than the
+    best scout."""
+    from jaxgear.studies.optimise import ABSURD
+
+    out = tmp_path / "opt.json"
+    code = main(["optimise", "--gear", "2", "--rpm", "6000:10000:3", "--bounds", "1e7:1e9", "--objective", "rms_Xm2",
+                 "--starts", "3", "--max-evaluations", "6", "--members", "3", "--transient-periods", "60",
+                 "--periods", "34", "--out", str(out)])
+    printed = capsys.readouterr()
+    data = json.loads(out.read_text())
+    history = data["history"]
+    assert [h["phase"] for h in history[:3]] == ["scout"] * 3 and len(history) == data["evaluations"] <= 6
+    assert all(sum(h["regimes"].values()) == 3 and h["chaotic"] == h["regimes"].get("chaotic", 0) for h in history)
+    searched = [h for h in history if h["phase"] == "search"]
+    assert searched and any(h["chaotic"] for h in searched)
+    for h in searched:
+        assert h["gradient_source"] == ("ensemble" if h["chaotic"] else "tangent")
+        g = h["gradient"]["bearing_stiffness"]
+        assert math.isfinite(g) and abs(g * h["values"]["bearing_stiffness"] / h["objective"]) <= ABSURD
+    best_scout = min(h["objective"] for h in history if h["phase"] == "scout")
+    assert data["final"]["objective"] <= best_scout
+    assert not data["trusted"] and code == 3
+    assert "ensemble slope" in printed.err and "[ensemble]" in printed.out and "per N/m" in printed.out

@@ -111,13 +111,20 @@ def check_sensitivity(m: Model, speeds, names, method: str, members: int, check:
                f"{more}fewer --params, speeds, --steps, --transient-periods or --periods")
 
 
-def check_optimise(m: Model, speeds, names, starts: int, max_evaluations: int, transient, periods, steps) -> None:
+def check_optimise(m: Model, speeds, names, starts: int, max_evaluations: int, transient, periods, steps,
+                   members: int = 8, check: bool = True) -> None:
     if not 1 <= starts <= max_evaluations:
         return  # `optimise` refuses these counts itself, saying how they must relate
+    if members > MAX_MEMBERS:  # (fewer than 2: `optimise` says why not)
+        raise ParameterError(f"--members {members} is not allowed: an ensemble has 2 to {MAX_MEMBERS} members")
     band = band_steps(m, speeds, transient, periods, steps)
-    bands = starts + max(max_evaluations - starts, 0) * (1 + len(names))
+    n = len(names)
+    # per search evaluation, at worst: the regime check, the tangent and then the ensemble slope
+    search = int(check) + 1 + n + max(members, 2) * (2 * n + 1)
+    bands = starts * (1 + int(check)) + max(max_evaluations - starts, 0) * search
     check_work(band * bands, f"{max_evaluations} evaluations over a band of {band:.3g} steps",
-               "fewer --max-evaluations or --starts, fewer speeds, --steps, --transient-periods or --periods")
+               "fewer --max-evaluations, --starts or --members, fewer speeds, --steps, --transient-periods or "
+               "--periods")
 
 
 def check_continuation(m: Model, axis: str, a: float, b: float, *, period: int, steps, transient, max_points: int,

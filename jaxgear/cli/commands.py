@@ -219,12 +219,17 @@ def simulate(
     freq = f", f_h = {ds.attrs['mesh_frequency_hz']:.2f} Hz" if "mesh_frequency_hz" in ds.attrs else ""
     typer.echo(f"{m.label()}{freq}, {sim.steps_per_period} steps/period, status {ds.attrs['status']}")
     for name in m.observables:
-        typer.echo(f"  {name}: PPV {float(ds['ppv_' + name]):.10g}  RMS {float(ds['rms_' + name]):.10g}  "
+        text, scale, unit = m.observable_meaning(name)
+        typer.echo(f"  {name} = {text}: PPV {_physical(float(ds['ppv_' + name]), scale, unit, '.10g')}  "
+                   f"RMS {_physical(float(ds['rms_' + name]), scale, unit, '.10g')}  "
                    f"min {float(ds[name].min()):.4f}  max {float(ds[name].max()):.4f}")
     if m.extra_outputs:
-        typer.echo("  RMS of " + "; ".join(f"{e} {float(ds['rms_' + e]):.6g}" for e in m.extra_outputs))
+        units = dict(zip(m.outputs, m.output_units))
+        typer.echo("  RMS of " + "; ".join(f"{e} {float(ds['rms_' + e]):.6g} {units[e]}".rstrip()
+                                           for e in m.extra_outputs))
     for name in objective:
-        typer.echo(f"  {name} = {sim.objective(name):.15g}")
+        text, scale, unit = m.objective_meaning(name)
+        typer.echo(f"  {name} = {_physical(sim.objective(name), scale, unit, '.15g')}  [{text}]")
     typer.echo(f"wrote {out}")
     if not sim.ok:
         typer.echo(f"error: the simulation {ds.attrs['status'].replace('_', ' ')} (results kept in {out} with "
@@ -458,6 +463,15 @@ def chaos_map(
     _failed(ds.attrs["n_failed"], ds.attrs["n_points"])
 
 
+def _physical(value: float, scale: float | None, unit: str, fmt: str) -> str:
+    """A normalised value and, where it has a physical scale, the quantity beside it (metres in um)."""
+    if scale is None:
+        return f"{value:{fmt}}" + ("" if unit in ("1", "") else f" {unit}")
+    if unit == "m":
+        return f"{value:{fmt}} ({value * scale * 1e6:.4g} um)"
+    return f"{value:{fmt}} ({value * scale:.4g} {unit})"
+
+
 @app.command("sensitivity")
 def sensitivity_command(
     model: str = ModelOpt,
@@ -498,8 +512,9 @@ def sensitivity_command(
                           periods=periods, steps=steps, progress=_progress())
         if out is not None and _leader():
             write_json(res.to_dict(), out)
-    typer.echo(f"{res.objective} {res.where()} = {res.value:.12g}  [{res.method}; regimes: "
-               f"{', '.join(sorted(set(res.regimes)))}]")
+    text, scale, unit = m.objective_meaning(res.objective)
+    typer.echo(f"{res.objective} {res.where()} = {_physical(res.value, scale, unit, '.12g')}  [{text}; {res.method}; "
+               f"regimes: {', '.join(sorted(set(res.regimes)))}]")
     typer.echo(res.table(top))
     if out is not None and _leader():
         typer.echo(f"wrote {out}")
@@ -519,6 +534,9 @@ def optimise_command(
     objective: Optional[str] = typer.Option(None, "--objective", help="Objective to minimise (see jaxgear sensitivity; default rms_ of the first observable)."),
     starts: int = typer.Option(1, "--starts", help="Scout J at the current value and N-1 log-spaced designs first; search from the best."),
     max_evaluations: int = typer.Option(30, "--max-evaluations", help="Evaluations in all (scouts included)."),
+    members: int = typer.Option(8, "--members", help="Where the band is chaotic: perturbed starts of the ensemble slope."),
+    step: float = typer.Option(0.05, "--step", help="Where the band is chaotic: the ensemble slope's relative step (log space)."),
+    no_check: bool = typer.Option(False, "--no-check", help="Skip the per-evaluation Lyapunov check for chaos."),
     config: Optional[Path] = ConfigOpt,
     set_: list[str] = SetOpt,
     transient_periods: Optional[int] = TransientOpt,
@@ -542,30 +560,47 @@ def optimise_command(
                              "--bounds")
     box = {n: parse_bounds(b, n) for n, b in zip(param, bounds)}
 
+    from jaxgear.params import field_info
+    from jaxgear.studies.sensitivity import gradient_unit
+
+    J_unit = m.objective_unit(objective or m.default_objective())  # "1" for a name optimise() will refuse
+    info = field_info(type(m.params))
+    per = {n: gradient_unit(J_unit, info[n]["unit"]) if n in info else "" for n in param}
+
     def show(h):
-        vals = "  ".join(f"{n} {v:.6g}" for n, v in h["values"].items())
-        grads = "  ".join(f"dJ/d{n} {g:.4g}" for n, g in (h["gradient"] or {}).items())
-        typer.echo(f"  [{h['evaluation']:3d}] {h['phase']:<6}  {vals}  J {h['objective']:.8g}  {grads}")
+        vals = "  ".join(f"{n} {v:.6g} {info[n]['unit'] if n in info else ''}".rstrip() for n, v in h["values"].items())
+        grads = "  ".join(f"dJ/d{n} {g:.4g} {per[n]} (dlnJ/dlnp {g * h['values'][n] / h['objective']:.3g})"
+                          if h["objective"] else f"dJ/d{n} {g:.4g} {per[n]}"
+                          for n, g in (h["gradient"] or {}).items())
+        source = f"  [{h['gradient_source']}]" if h["gradient_source"] else ""
+        regimes = ", ".join(f"{r} {c}" for r, c in h["regimes"].items())
+        typer.echo(f"  [{h['evaluation']:3d}] {h['phase']:<6}  {vals}  J {h['objective']:.8g}  {grads}{source}  "
+                   f"({regimes})")
 
     speeds = _speeds(rpm)
-    check_optimise(m, speeds, param, starts, max_evaluations, transient_periods, periods, steps)
+    check_optimise(m, speeds, param, starts, max_evaluations, transient_periods, periods, steps, members,
+                   not no_check)
     with _writing({"--out": out, "--plot": plot}, [config, _model_file(model)], overwrite=overwrite,
                   kinds={"--out": JSON, "--plot": FIG}):
         res = optimise(m, rpm=speeds, objective=objective, parameters=tuple(param), bounds=box, starts=starts,
                        max_evaluations=max_evaluations, on_evaluation=show, progress=_progress(),
-                       transient=transient_periods, periods=periods, steps=steps)
+                       transient=transient_periods, periods=periods, steps=steps, members=members, step=step,
+                       check=not no_check)
         if _leader():
             write_json(res.to_dict(), out)
         if res.history:
             _plot("optimisation_figure", res, plot)
     before = "  ".join(f"{n} {v:.6g}" for n, v in res.initial["values"].items())
     after = "  ".join(f"{n} {v:.6g}" for n, v in res.final["values"].items())
-    typer.echo(f"{res.objective}: {res.initial['objective']:.8g} ({before}) -> {res.final['objective']:.8g} ({after}); "
+    typer.echo(f"{res.objective} [{m.objective_meaning(res.objective)[0]}]: {res.initial['objective']:.8g} ({before}) -> "
+               f"{res.final['objective']:.8g} ({after}); "
                f"{100 * res.reduction:.1f} % lower, {res.evaluations} evaluations, {res.seconds:.0f} s; {res.message}")
     typer.echo(f"wrote {out}")
     for w in res.warnings:
         typer.echo(f"warning: {w}", err=True)
-    if res.diverged:
+    if not res.trusted:
+        typer.echo("the optimum does not stand on trusted gradients (chaos or a diverged simulation, see the "
+                   "warnings and the history's gradient_source): exit 3", err=True)
         raise typer.Exit(EXIT_FAILED)
 
 

@@ -283,6 +283,17 @@ class Model(eqx.Module):
         table = self._measures()
         return self.output_units[table[name][1]] if name in table else "1"
 
+    def objective_meaning(self, name: str) -> tuple[str, float | None, str]:
+        """What the objective `name` is, as `observable_meaning`: e.g. ("rms of x_m2 / s (s = 40 um, half
+        backlash)", 4e-5, "m") for `rms_Xm2`; an extra output's objective is in its own unit (scale None)."""
+        kind, j = self._measures()[self.check_objective(name)]
+        out = self.outputs[j]
+        what = {"ppv": "PPV", "rms": "RMS", "rms_ac": "RMS about the mean"}.get(kind, kind)
+        if out in self.observables:
+            text, scale, unit = self.observable_meaning(out)
+            return f"{what} of {text}", scale, unit
+        return f"{what} of {out}", None, self.output_units[j]
+
     def default_objective(self) -> str:
         return f"rms_{self.observables[0]}"
 

@@ -12,9 +12,22 @@ same program as `simulate`.
 The landscape over a band of speeds is generally multimodal (each resonance that crosses
 the band makes a valley), so `starts` > 1 first scouts J at log-spaced designs (one batched
 call, no gradients) and starts L-BFGS-B from the best; every evaluation is counted and
-recorded. The regime at the start and at the optimum is checked with the Lyapunov exponent:
-a gradient through chaos is not meaningful (`jaxgear.sensitivity`), and a result that ends
-in a chaotic band is flagged.
+recorded.
+
+A gradient through chaos is not meaningful (`jaxgear.sensitivity`: the tangent of a chaotic
+record average grows like exp(lambda T), 1e30-1e90 at the band's speeds), so with `check` every
+evaluation first measures the maximal Lyapunov exponent at each point of the band (one sweep,
+~0.1 s after its compile), and where any point is chaotic the tangent gradient is not used:
+J there is the average over `members` perturbed starts and dJ/dp its central difference over
+p exp(+-step), with common random starts (`sensitivity(method='ensemble')`): the slope of the
+ensemble-averaged objective, the one a statistically stationary response can be asked. A
+tangent gradient that is not finite or whose log-sensitivity exceeds `ABSURD` (chaos the check
+missed, or no check) is replaced in the same way. The history says, per evaluation, the band's
+regime counts and which gradient was taken; the result is `trusted` only when the search
+followed tangent gradients of regular motion alone, ended at a design with no chaotic point,
+and no simulation diverged (the command line exits 3 otherwise, as `sensitivity` does). The
+optimum reported is the best design evaluated, scouts included, so it is never worse than
+the best scout.
 """
 
 from __future__ import annotations
@@ -28,12 +41,16 @@ import equinox as eqx
 import numpy as np
 
 from jaxgear.models import as_model
-from jaxgear.params import ParameterError, check_integer
+from jaxgear.params import ParameterError, check_integer, field_info
 from jaxgear.progress import Progress
 from jaxgear.studies import objectives
-from jaxgear.studies.sensitivity import FORWARD_LIMIT, regularity
+from jaxgear.studies.sensitivity import FORWARD_LIMIT, _ensemble, regularity
 
-__all__ = ["Optimisation", "optimise", "parse_bounds"]
+__all__ = ["Optimisation", "optimise", "parse_bounds", "ABSURD"]
+
+# |d ln J / d ln p| beyond this is no derivative of a regular response: resonance peaks of the
+# gearbox give log-sensitivities of order 1-100, a tangent through chaos 1e30 and more.
+ABSURD = 1e4
 
 
 class Optimisation(eqx.Module):
@@ -47,13 +64,16 @@ class Optimisation(eqx.Module):
     bounds: dict  # name -> [lo, hi]
     initial: dict  # {"values": {name: p}, "objective": J}
     final: dict  # {"values": {name: p}, "objective": J}
-    history: list  # one dict per evaluation: {"evaluation", "phase" (scout|search), "values", "objective", "gradient"}
+    # one dict per evaluation: {"evaluation", "phase" (scout|search), "values", "objective", "gradient",
+    # "gradient_source" (tangent|ensemble|None for a scout), "regimes" ({regime: points} of the band), "chaotic"}
+    history: list
     evaluations: int  # evaluations of J: scouts (J only) + search steps (J and gradient)
     success: bool
     message: str
     regimes: dict  # {"initial": [...], "final": [...]} per speed
     warnings: list[str]
     diverged: bool  # a simulation of the search diverged (the search stopped there)
+    trusted: bool  # tangent gradients of regular motion only, a regular optimum, nothing diverged
     seconds: float
 
     @property
@@ -89,8 +109,8 @@ def optimise(model=None, *, gear: int | None = None, rpm=None, objective: str | 
              parameters: tuple[str, ...] = ("bearing_stiffness",), bounds: dict, starts: int = 1,
              max_evaluations: int = 30, tolerance: float = 1e-6, check: bool = True,
              progress: bool | Callable[[dict], None] = False, transient: int | None = None,
-             periods: int | None = None, steps: int | None = None,
-             on_evaluation: Callable[[dict], None] | None = None) -> Optimisation:
+             periods: int | None = None, steps: int | None = None, members: int = 8, step: float = 0.05,
+             seed: int = 0, on_evaluation: Callable[[dict], None] | None = None) -> Optimisation:
     """Minimise `objective` over the band `rpm` by tuning `parameters` within `bounds` (log space, L-BFGS-B).
 
     Arguments:
@@ -103,6 +123,10 @@ def optimise(model=None, *, gear: int | None = None, rpm=None, objective: str | 
             log-spaced points spanning the box, and searches from the best of them.
         max_evaluations: budget of evaluations in all (scouts included).
         tolerance: stop when the relative decrease of J per iteration falls below it.
+        check: measure the band's regimes (Lyapunov exponent) at every evaluated design; where a
+            point is chaotic, take the ensemble slope instead of the tangent gradient.
+        members, step, seed: the ensemble's perturbed starts, relative step (log space) and PRNG
+            seed, as `sensitivity(method='ensemble')`.
         progress: True shows the evaluations done of the budget, the rate and the best J so far
             on stderr (`jaxgear.progress`); a callable is taken as `on_evaluation` (as before).
         on_evaluation: called with each history entry (the CLI prints them).
@@ -145,6 +169,11 @@ def optimise(model=None, *, gear: int | None = None, rpm=None, objective: str | 
                              "its bounds")
     if not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance) and tolerance > 0):
         raise ParameterError(f"tolerance = {tolerance!r} is not allowed: must be a finite number > 0")
+    members = check_integer("members", members, 2)
+    seed = check_integer("seed", seed, None)
+    if not (isinstance(step, (int, float)) and math.isfinite(step) and 0 < step < 1):
+        raise ParameterError(f"step = {step!r} is not allowed: the ensemble's relative step must be in (0, 1)")
+    info = field_info(type(model.params))
     with Progress(f"optimise {objective}", max_evaluations, "evaluations", enabled=progress) as bar:
         band = objectives.make_band(model, rpm, transient=transient, periods=periods, steps=steps)
         lo = np.array([float(bounds[n][0]) for n in names])
@@ -157,26 +186,60 @@ def optimise(model=None, *, gear: int | None = None, rpm=None, objective: str | 
         def values_of(w):
             return np.clip(lo * np.exp(w), lo, hi)
 
-        def record(theta, J, grad_p, phase):
+        where = [f"{r:g} rpm" for r in band.rpm] if model.speed_axis else [model.label()]
+        point_regimes: dict = {}  # design (rounded values) -> the band's regimes, per point
+
+        def regimes_at(theta):
+            if not check:
+                return ["unchecked"] * len(where)
+            key = tuple(round(v, 12) for v in theta.values())
+            if key not in point_regimes:
+                point_regimes[key] = regularity(model.replace(**theta), band)[0]
+            return point_regimes[key]
+
+        def record(theta, J, grad_p, phase, source, regimes):
+            counts = {r: regimes.count(r) for r in sorted(set(regimes))}
             entry = dict(evaluation=len(history) + 1, phase=phase, values=theta, objective=J,
-                         gradient=None if grad_p is None else dict(zip(names, grad_p.tolist())))
+                         gradient=None if grad_p is None else dict(zip(names, grad_p.tolist())),
+                         gradient_source=source, regimes=counts, chaotic=counts.get("chaotic", 0))
             history.append(entry)
             bar.advance(1, note=f"best J = {min(h['objective'] for h in history):.6g}")
             if on_evaluation is not None:
                 on_evaluation(entry)
 
+        def diverged_at(ok, theta):
+            bad = ", ".join(f"{r:g} rpm" for r in band.rpm[~np.asarray(ok)]) if model.speed_axis else model.label()
+            return _Diverged(f"the simulation diverged at {bad} with {theta}")
+
         def evaluate(w):
             p = values_of(w)
             theta = dict(zip(names, p.tolist()))
-            v, ok, g = objectives.band_values(model, band, objective, theta, mode=mode)
-            if not ok.all():
-                bad = ", ".join(f"{r:g} rpm" for r in band.rpm[~ok]) if model.speed_axis else model.label()
-                raise _Diverged(f"the simulation diverged at {bad} with {theta}")
-            J = float(np.mean(v))
-            grad_p = np.array([float(np.mean(g[n])) for n in names])
-            if not np.all(np.isfinite(grad_p)):
-                raise _Diverged(f"the gradient overflowed at {theta} (chaotic motion? see jaxgear sensitivity)")
-            record(theta, J, grad_p, "search")
+            regimes = regimes_at(theta)
+            chaotic = [x for x, r in zip(where, regimes) if r == "chaotic"]
+            grad_p = None
+            if not chaotic:
+                v, ok, g = objectives.band_values(model, band, objective, theta, mode=mode)
+                if not ok.all():
+                    raise diverged_at(ok, theta)
+                J = float(np.mean(v))
+                grad_p = np.array([float(np.mean(g[n])) for n in names])
+                logs = grad_p * p / J if J != 0 else grad_p
+                if not (np.all(np.isfinite(grad_p)) and np.all(np.abs(logs) <= ABSURD)):
+                    warnings.append(f"the tangent gradient at {theta} is not a derivative of a regular response "
+                                    f"(d ln J / d ln p = {', '.join(f'{x:.3g}' for x in logs)}): the ensemble "
+                                    "slope was taken instead")
+                    grad_p = None
+            if grad_p is None:
+                v, ok, grads, _ = _ensemble(model.replace(**theta), band, objective, names, members, step, seed,
+                                            info)
+                if not np.asarray(ok).all():
+                    raise diverged_at(ok, theta)
+                J = float(np.mean(v))
+                grad_p = np.array([grads[n] for n in names])
+                source = "ensemble"
+            else:
+                source = "tangent"
+            record(theta, J, grad_p, "search", source, regimes)
             return J, grad_p * p  # dJ/dw, w = ln(p / lo)
 
         current = np.array([float(getattr(model.params, n)) for n in names])
@@ -192,7 +255,8 @@ def optimise(model=None, *, gear: int | None = None, rpm=None, objective: str | 
             v, ok, _ = objectives.band_values(model, band, objective, lanes, mode="lanes")
             J_scout = np.where(ok.all(axis=0), v.mean(axis=0), np.inf)
             for k in range(len(scouts)):
-                record({n: float(lanes[n][k]) for n in names}, float(J_scout[k]), None, "scout")
+                theta = {n: float(lanes[n][k]) for n in names}
+                record(theta, float(J_scout[k]), None, "scout", None, regimes_at(theta))
             start = scouts[int(np.argmin(J_scout))]
             J0 = float(J_scout[0])
         else:
@@ -223,36 +287,41 @@ def optimise(model=None, *, gear: int | None = None, rpm=None, objective: str | 
             end, J_end, message, success = res.x, float(res.fun) * scale[0], str(res.message), bool(res.success)
         except (_Diverged, _Budget) as err:
             diverged = isinstance(err, _Diverged)
-            searched = [h for h in history if h["phase"] == "search"]
-            if searched:
-                last = min(searched, key=lambda h: h["objective"])
-                end = np.log(np.array([last["values"][n] for n in names]) / lo)
-                J_end = last["objective"]
-            else:  # the very first evaluation diverged: the result says so, at the start
-                end, J_end = start, math.nan
+            end, J_end = start, math.nan  # replaced below by the best design evaluated, if any
             success = False
             message = str(err) if diverged else f"STOP: the budget of {max_evaluations} evaluations is spent"
             if diverged:
                 warnings.append(f"{err}; choose other bounds or more --steps")
         if J0 is None:
             J0 = history[0]["objective"] if history else math.nan
-        best = (end, J_end)
+        # The optimum is the best design evaluated (scouts included): never worse than the best scout,
+        # and on the search's own values when L-BFGS-B's last iterate is it.
+        finite = [h for h in history if math.isfinite(h["objective"])]
+        if finite:
+            top = min(finite, key=lambda h: h["objective"])
+            if not math.isfinite(J_end) or top["objective"] < J_end:
+                end, J_end = np.log(np.array([top["values"][n] for n in names]) / lo), top["objective"]
         initial_values = dict(zip(names, values_of(w0).tolist()))
-        final_values = dict(zip(names, values_of(best[0]).tolist()))
-        regimes = {"initial": ["unchecked"] * len(band.rpm), "final": ["unchecked"] * len(band.rpm)}
+        final_values = dict(zip(names, values_of(end).tolist()))
+        regimes = {"initial": ["unchecked"] * len(where), "final": ["unchecked"] * len(where)}
         if check and math.isfinite(J_end):
-            regimes["initial"] = regularity(model.replace(**initial_values), band)[0]
-            regimes["final"] = regularity(model.replace(**final_values), band)[0]
+            regimes = {"initial": regimes_at(initial_values), "final": regimes_at(final_values)}
             for when in ("initial", "final"):
-                where = [f"{r:g} rpm" for r in band.rpm] if model.speed_axis else [model.label()]
-                chaotic = [w for w, g in zip(where, regimes[when]) if g == "chaotic"]
+                chaotic = [x for x, g in zip(where, regimes[when]) if g == "chaotic"]
                 if chaotic:
-                    warnings.append(f"the {when} design is chaotic at {', '.join(chaotic)}: gradients there are "
-                                    f"not meaningful (see jaxgear sensitivity --method ensemble)")
+                    warnings.append(f"the {when} design is chaotic at {', '.join(chaotic)}: J there is a statistic "
+                                    f"of chaotic motion (a search step there takes the average of {members} perturbed "
+                                    "starts and its slope)")
+        ensemble = [h["evaluation"] for h in history if h["gradient_source"] == "ensemble"]
+        if ensemble:
+            warnings.append(f"the tangent gradient was not used at evaluation(s) {', '.join(map(str, ensemble))} "
+                            f"(chaos): the search followed the ensemble slope there")
+        trusted = (not diverged and math.isfinite(J_end) and not ensemble
+                   and "chaotic" not in regimes["final"])
         return Optimisation(objective=objective, model=model.name, gear=model.options().get("gear"),
                             rpm=band.rpm.tolist() if model.speed_axis else [], parameters=names,
                             bounds={n: [float(a), float(b)] for n, a, b in zip(names, lo, hi)},
                             initial=dict(values=initial_values, objective=J0), final=dict(values=final_values,
-                            objective=best[1]), history=history, evaluations=len(history), success=success,
+                            objective=J_end), history=history, evaluations=len(history), success=success,
                             message=message, regimes=regimes, warnings=warnings, diverged=diverged,
-                            seconds=time.perf_counter() - t_start)
+                            trusted=trusted, seconds=time.perf_counter() - t_start)

@@ -43,7 +43,7 @@ from jaxgear.params import ParameterError, check_integer, field_info
 from jaxgear.progress import Progress
 from jaxgear.studies import objectives
 
-__all__ = ["Sensitivity", "sensitivity", "regularity", "METHODS", "MODES", "FORWARD_LIMIT"]
+__all__ = ["Sensitivity", "sensitivity", "regularity", "gradient_unit", "METHODS", "MODES", "FORWARD_LIMIT"]
 
 METHODS = ("tangent", "ensemble")
 MODES = ("auto", "reverse", "forward")
@@ -81,12 +81,15 @@ class Sensitivity(eqx.Module):
             rows = rows[:limit]
         width = max([len(n) for n, _ in rows] + [9])
         err = self.method == "ensemble"
-        head = f"{'parameter':<{width}}  {'value':>12}  {'unit':<9}  {'dJ/dp':>12}  {'dlnJ/dlnp':>10}"
+        per = max([len(r.get("gradient_unit", "")) for _, r in rows] + [12])
+        head = (f"{'parameter':<{width}}  {'value':>12}  {'unit':<9}  {'dJ/dp':>12}  {'unit of dJ/dp':<{per}}  "
+                f"{'dlnJ/dlnp':>10}")
         lines = [head + ("  std.err" if err else "")]
         for name, r in rows:
             g = "withheld" if r["gradient"] is None else f"{r['gradient']:.5g}"
             ls = "-" if r["log_sensitivity"] is None else f"{r['log_sensitivity']:.5f}"
-            line = f"{name:<{width}}  {r['value']:>12.6g}  {r['unit']:<9}  {g:>12}  {ls:>10}"
+            line = (f"{name:<{width}}  {r['value']:>12.6g}  {r['unit']:<9}  {g:>12}  {r.get('gradient_unit', ''):<{per}}"
+                    f"  {ls:>10}")
             if err:
                 line += f"  {r['stderr']:.2g}"
             lines.append(line)
@@ -97,6 +100,15 @@ class Sensitivity(eqx.Module):
         if self.rpm:
             return f"over {', '.join(f'{r:g}' for r in self.rpm)} rpm (gear {self.gear})"
         return f"of {self.model}"
+
+
+def gradient_unit(objective_unit: str, parameter_unit: str) -> str:
+    """The unit of dJ/dp: "per N/m" for a dimensionless J, "m/s^2 per N/m", "" where both are pure numbers."""
+    j = "" if objective_unit in ("1", "") else objective_unit
+    p = "" if parameter_unit in ("1", "") else parameter_unit
+    if not p:
+        return j
+    return f"{j} per {p}" if j else f"per {p}"
 
 
 def regularity(model: Model, band: objectives.Band, progress: bool = False):
@@ -227,7 +239,8 @@ def _derivatives(model, band, objective, names, method, mode, members, step, see
         p = theta[n]
         g = grads[n]
         ls = None if g is None or not math.isfinite(J) or J == 0 else g * p / J
-        row = dict(value=p, unit=info[n]["unit"], gradient=g, log_sensitivity=ls)
+        row = dict(value=p, unit=info[n]["unit"], gradient=g,
+                   gradient_unit=gradient_unit(model.objective_unit(objective), info[n]["unit"]), log_sensitivity=ls)
         if used == "ensemble":
             row["stderr"] = stderr[n]
         table[n] = row
