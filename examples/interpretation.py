@@ -2,9 +2,10 @@
 
     .venv/bin/python examples/interpretation.py [--quick]
 
-The paper leaves choices open that MODEL.md had to make (MODEL.md Sec. 9). Each *reading* below
-is one such choice made the other way, as jaxgear options or values (docs/model.md). Every
-reading is run on short grids, with the maximal Lyapunov exponent, against three claims:
+The paper leaves choices open that the project's specification had to make (its Sec. S9, in
+docs/model.md). Each *reading* below is one such choice made the other way, as jaxgear options
+or values (docs/model.md). Every reading is run on short grids, with the maximal Lyapunov
+exponent, against three claims:
 
 * **Fig. 17 / conclusion (4)**: a larger STE enlarges chaos. Chaotic fraction of 3000-15000 rpm
   in 2nd gear at E = 20, 120, 300 um; reproduced when the fraction at 300 um exceeds that at
@@ -47,7 +48,7 @@ FIG = Path("docs/figures")
 # (name, options as jaxgear parameters, factor on every STE amplitude: the reading of E, whether Fig. 17's
 # sweep of E applies: not to a reading that fixes E)
 READINGS = (
-    ("MODEL.md", {}, 1.0, True),
+    ("the specification", {}, 1.0, True),
     ("damping gated by contact", {"gate_damping": True}, 1.0, True),
     ("no damping on the STE rate", {"ste_rate_damping": False}, 1.0, True),
     ("zeta = 0.03", {"mesh_damping_ratio": 0.03}, 1.0, True),
@@ -120,7 +121,8 @@ def study(n2: int, n1: int, n_ratio: int) -> xr.Dataset:
     out["fraction_ste"].attrs["doc"] = f"chaotic fraction of {BAND2[0]:.0f}-{BAND2[1]:.0f} rpm, 2nd gear, at E x ste_scale"
     out["fraction_gear1"].attrs["doc"] = f"chaotic fraction of {BAND1[0]:.0f}-{BAND1[1]:.0f} rpm, 1st gear"
     out["chaotic_tvms"].attrs["doc"] = "chaotic (MLE) at 11100 rpm, 2nd gear, per TVMS ratio"
-    out["fraction_scaling"].attrs["doc"] = f"chaotic fraction of {BAND2[0]:.0f}-{BAND2[1]:.0f} rpm, 2nd gear, MODEL.md"
+    out["fraction_scaling"].attrs["doc"] = (f"chaotic fraction of {BAND2[0]:.0f}-{BAND2[1]:.0f} rpm, 2nd gear, "
+                                            "the specification's defaults")
     out.attrs.update(speeds_gear2=n2, speeds_gear1=n1, tvms_ratios=n_ratio, transient=SHORT["transient"],
                      periods=SHORT["periods"], threshold=THRESHOLD)
     return out

@@ -4,9 +4,9 @@
     .venv/bin/python examples/paper_bifurcation.py fig11_13 [N]   # 2nd gear, X_m2 (Fig. 11) and X_m0 (Fig. 13)
     .venv/bin/python examples/paper_bifurcation.py fig15 [N]      # 2nd gear at 11100 rpm over k0/A_k in 3.33-20
 
-Speeds 1000-20000 rpm (N points, default 200 as in the paper, MODEL.md Sec. 6), forward and
-backward continuation, each point from its neighbour's final state; the TVMS-ratio map sweeps
-k0/A_k both ways at 11100 rpm. Writes results/examples/<name>.nc and .png and prints the time.
+Speeds 1000-20000 rpm (N points, default 200 as in the paper, the specification's Sec. S6 in
+docs/model.md), forward and backward continuation, each point from its neighbour's final state;
+the TVMS-ratio map sweeps k0/A_k both ways at 11100 rpm. Writes results/examples/<name>.nc and .png and prints the time.
 """
 
 import sys

@@ -5,9 +5,9 @@
     .venv/bin/python examples/paper_lyapunov.py map [N] [M]      # N speeds x M stiffnesses (default 256 x 64)
 
 2nd gear, 1000-20000 rpm, every point from the static equilibrium. Figs. 16/17 use the default
-transient and record (MODEL.md Sec. 5); the map uses 60 + 68 (two shaft periods) mesh periods per point to stay
-within half an hour on 2 cores (the exponents then carry a finite-time scatter of roughly
-+-50 1/s, far below the 10^3 1/s of the chaotic band). Each run also writes the chaotic fraction
+transient and record (the specification, Sec. S5, docs/model.md); the map uses 60 + 68 (two shaft
+periods) mesh periods per point to stay within half an hour on 2 cores (the exponents then carry
+a finite-time scatter of roughly +-50 1/s, far below the 10^3 1/s of the chaotic band). Each run also writes the chaotic fraction
 of the 3000-15000 rpm band against the parameter (the sensitivity of chaos to stiffness / STE).
 """
 

@@ -80,7 +80,7 @@ def bifurcation_rows():
         verdict = ("**agrees qualitatively**: a hysteresis band with jumps both ways below the mesh-1 resonance "
                    "(16758 rpm linear), ~2000 rpm lower than the paper's; **disagrees** on chaos: none with the published "
                    "data (the 1st-gear static deflection, 27 um, exceeds E = 20 um and keeps the teeth in contact; "
-                   "MODEL.md Sec. 8 item 2 expected this)")
+                   "[specification S8](model.md#s8-paper-claims-to-reproduce-checklist) item 2 expected this)")
         rows.append((fig, f"X_{name[1:]} 1st gear: {paper}", ours, verdict, "examples/paper_bifurcation.py fig07_09"))
     d2 = load("fig11_13")
     rpm = d2["rpm"].values
@@ -101,7 +101,8 @@ def bifurcation_rows():
     rows.append(("Fig. 15", "TVMS ratio k0/A_k at 11100 rpm: chaos for 3.33-13.72, quasi-periodic 13.72-20",
                  f"regimes over 3.33-20 (both ways): {sorted(set(map(str, reg)))}; no threshold",
                  "**disagrees**: irregular for every ratio; with E = 20 um the STE, not the TVMS, drives the motion "
-                 "(static deflection 6 um << E), as MODEL.md Sec. 8 item 6 predicted; the paper's threshold needs a "
+                 "(static deflection 6 um << E), as [specification S8](model.md#s8-paper-claims-to-reproduce-checklist) "
+                 "item 6 predicted; the paper's threshold needs a "
                  "smaller STE (with E = 0-5 um the motion is regular for every ratio)", "examples/paper_bifurcation.py fig15"))
     return rows
 
@@ -132,7 +133,8 @@ def lyapunov_rows():
     rows.append(("Fig. 17", "STE 20 -> 120 -> 300 um enlarges chaos (300 um: 3578-6060, 7683-8543; X_m0 4437-6251)",
                  "; ".join(parts),
                  "**disagrees**: a large STE makes the motion regular (periodic-34 with double-sided impacts). Likely "
-                 "reason: MODEL.md's ungated mesh damping (c_m edot reaches ~23 kN at 300 um, 10000 rpm); the "
+                 "reason: the ungated mesh damping of the [specification](model.md#s2-equations-of-motion-all-modes) "
+                 "(c_m edot reaches ~23 kN at 300 um, 10000 rpm); the "
                  "`gate_damping` option exists to test it", "examples/paper_lyapunov.py fig17"))
     return rows
 
@@ -173,7 +175,8 @@ def fig6_row():
             f"1st gear input shaft y: maximum at {peak:.0f} rpm ({v.max():.0f} m/s^2), local minima at "
             f"{', '.join(dips) or 'none'}; level falls after the maximum",
             "**disagrees** in the speeds (the maximum is the 895.9 Hz mode met at 2150 rpm); the rig's torque and "
-            "sensor positions are unknown and isotropic supports fix x:y:z per body (MODEL.md Sec. 6)",
+            "sensor positions are unknown and isotropic supports fix x:y:z per body "
+            "([specification S6](model.md#s6-outputs-and-analyses))",
             "jaxgear accelerations")
 
 
@@ -264,7 +267,8 @@ def orbit_rows():
     flip = (f"; a real multiplier reached {-float(np.max(flips)):.3f} at {float(entry['rpm'].values[-5:][np.argmax(np.max(flips, axis=1))]):.1f} rpm just before"
             if np.max(flips) > 0.5 else "")
     last = float(entry["rpm"].values[-1])
-    rows.append(("2nd gear, entry to chaos", "chaos entered near 4000-4400 rpm (MODEL.md) via quasi-periodic motion "
+    rows.append(("2nd gear, entry to chaos", "chaos entered near 4000-4400 rpm "
+                 "([specification](model.md#the-specification-our-reading-of-the-paper)) via quasi-periodic motion "
                  "(conclusion 1)",
                  f"the period-{entry.attrs['periods']} orbit followed up from 3000 rpm: stable, grazing at "
                  f"{', '.join(grazings) or 'none'} (impacts begin), lost at {last:.1f} rpm "
@@ -288,7 +292,8 @@ def orbit_rows():
 
     low_text, low_at = fold_text(load("orbits_gear1_fold_low"))
     high_text, high_at = fold_text(load("orbits_gear1_fold_high"))
-    rows.append(("1st gear hysteresis, periodic orbits", "hysteresis band (MODEL.md: forward jump 13700-13800 rpm, "
+    rows.append(("1st gear hysteresis, periodic orbits", "hysteresis band "
+                 "([specification](model.md#the-specification-our-reading-of-the-paper): forward jump 13700-13800 rpm, "
                  "backward 12550-12650 rpm)",
                  f"the non-impacting branch from 12300 rpm: stable, grazing at {gr[0]:.1f} rpm (contact loss), then "
                  f"impacting, lost at {float(g1['rpm'].values[-1]):.1f} rpm; the impacting branch from 14100 rpm down: "
@@ -328,7 +333,8 @@ def interpretation_section():
     ratios = ds["tvms_ratio"].values
     threshold = float(ds.attrs["threshold"])
     lines = ["## The interpretation study: which reading reproduces which claim", "",
-             "The paper leaves choices open that MODEL.md had to make (its Sec. 9). Each reading below makes one of "
+             "The paper leaves choices open that the specification had to make "
+             "([its S9](model.md#s9-ambiguities-and-resolutions)). Each reading below makes one of "
              "them the other way, as jaxgear options or values (docs/model.md), and is run on short grids with the "
              f"maximal Lyapunov exponent ({ds.attrs['transient']} + {ds.attrs['periods']} mesh periods a point: "
              "finite-time scatter about +-50 1/s, far below the 10^3 1/s of chaos) by "
@@ -352,7 +358,7 @@ def interpretation_section():
         lines.append(f"| {name} | {ds['options'].values[i]} | {text17} | {_mark(ok17)} | {f1:.2f} | {_mark(ok1)} | "
                      f"{text15} | {_mark(ok15)} |")
     sc = ds["fraction_scaling"]
-    lines += ["", "The E/s scaling (MODEL.md defaults, 2nd gear, chaotic fraction of 3000-15000 rpm; "
+    lines += ["", "The E/s scaling (the specification's defaults, 2nd gear, chaotic fraction of 3000-15000 rpm; "
               "`docs/figures/interpretation_scaling.png`):", "",
               "| half backlash s | " + " | ".join(f"E/s = {r:g}" for r in sc["ste_over_backlash"].values) + " |",
               "|---|" + "---|" * sc.sizes["ste_over_backlash"]]
@@ -422,7 +428,8 @@ def main():
     lines = ["# Validation: the paper side by side, and the classic gear pair",
              "", f"<!-- {stamp.encode(stamp.make())} -->", "",
              "Generated by `make validate` (`examples/validate.py`): each row gives the paper's reported numbers "
-             "(MODEL.md Sec. 8), what jaxgear finds with the published data (numbers computed from the result files "
+             "([specification S8](model.md#s8-paper-claims-to-reproduce-checklist)), what jaxgear finds with the "
+             "published data (numbers computed from the result files "
              "of the script named in the last column), and a verdict with its likely reason. Figures: "
              "`docs/figures/fig07_09.png`, `fig11_13.png`, `fig15.png`, `fig16.png`, `fig17.png`, "
              "`fig06_accelerations.png`, `gear_pair_frc.png`, `orbits_pair.png`, `orbits_gear1.png`, `orbits_gear2.png`, "

@@ -1,8 +1,10 @@
-"""The documentation site builds in strict mode, and the tutorial notebook runs from top to bottom."""
+"""The documentation site builds in strict mode, the tutorial notebook runs from top to bottom, and no doc
+points outside the repository."""
 
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -11,6 +13,29 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK = ROOT / "docs" / "tutorial.ipynb"
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+# What a reader of a checkout or of the site cannot follow: the specification's old file (it is the last
+# part of docs/model.md now), the folder beside the checkout the paper's text lay in, an absolute path
+# (POSIX, not a URL's //host/ nor a unit like N m/rad; or a Windows drive). A user's own directories where
+# jaxgear writes (~/.cache/jaxgear) are not references and are allowed.
+_OUTSIDE = (
+    re.compile(r"MODEL\.md"),
+    re.compile(r"\.\./shared\b"),
+    re.compile(r"/work/"),
+    re.compile(r"(?<![\w.~/:\\-])/(?:[\w.+-]+/)+[\w.+-]*"),
+    re.compile(r"(?<!\w)[A-Za-z]:\\\w"),
+)
+_RELATIVE = re.compile(r"(?:\.\./)+[\w./-]*")  # resolved from the doc's folder: in the repository, and there
+
+
+def _outside_references(text: str, doc: Path) -> list[str]:
+    found = [m.group() for pattern in _OUTSIDE for m in pattern.finditer(text)]
+    for m in _RELATIVE.finditer(text):
+        target = (doc.parent / m.group()).resolve()
+        if not target.is_relative_to(ROOT) or not target.exists():
+            found.append(m.group())
+    return found
 
 
 def test_docs_build_strict(tmp_path):
@@ -55,3 +80,21 @@ def test_tutorial_notebook_executes(tmp_path):
     assert "sensitivity table" in text and "log_sensitivity" in text and "bearing_stiffness" in text
     assert "tuned bearing stiffness" in text and "N/m: ppv_Xm2 =" in text
     assert "chaotic" in text
+
+
+def test_no_doc_points_outside_the_repository():
+    """README.md and every docs/*.md, the generated docs/validation.md too: no MODEL.md, no ../shared, no
+    absolute path, no relative path that leaves the repository or names nothing in it. The check itself
+    catches each kind, and lets the references the docs do make pass."""
+    assert {"README.md", "model.md", "validation.md", "index.md"} <= {d.name for d in DOCS}
+    found = {d.relative_to(ROOT).as_posix(): refs for d in DOCS if (refs := _outside_references(d.read_text(), d))}
+    assert found == {}, f"references outside the repository: {found}"
+    page = ROOT / "docs" / "page.md"
+    for bad in ("as MODEL.md Sec. 5 states", "the paper (`../shared/000_577fb2ce38d3a38b.txt`)",
+                "results in /work/main/results/x.nc", "see /home/someone/paper.txt", "C:\\Users\\me\\paper.pdf",
+                "[the paper](../../paper.txt)", "[a script](../examples/no_such_script.py)"):
+        assert _outside_references(f"Some text, {bad}.", page), bad
+    for good in ("[a script](../examples/validate.py)", "[specification S5](model.md#s5-scaling-frequencies-integration)",
+                 "https://github.com/patrick-kidger/diffrax/issues/1", "k_b in N/m, 1/s, N m/rad, m/s^2",
+                 "`docs/figures/fig17.png`, `results/examples/fig16.nc`", "kept in ~/.cache/jaxgear/xla"):
+        assert _outside_references(f"Some text, {good}.", page) == [], good

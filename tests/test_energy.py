@@ -1,4 +1,5 @@
-"""Energy conservation (undamped) and the power balance (damped, excited) of MODEL.md Sec. 7.5-7.6."""
+"""Energy conservation (undamped) and the power balance (damped, excited) of the specification
+(docs/model.md), Sec. S7 checks 5-6."""
 
 import diffrax
 import jax

@@ -1,4 +1,5 @@
-"""Linear forced response to the STE against MODEL.md Sec. 7.8's frequency-domain solution.
+"""Linear forced response to the STE against the frequency-domain solution of the specification's
+Sec. S7 check 8 (docs/model.md).
 
 The response is linear while the teeth stay in contact, whatever the mean load, so
 the motor torque is raised until the dynamic mesh deflection never opens the gap;

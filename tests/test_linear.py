@@ -1,4 +1,5 @@
-"""The linearised model against an independent numpy assembly of M and K (MODEL.md Secs. 2, 5, 7.3)."""
+"""The linearised model against an independent numpy assembly of M and K (the
+specification, Secs. S2, S5 and S7 check 3; docs/model.md)."""
 
 import jax
 import numpy as np
@@ -8,7 +9,7 @@ import scipy.linalg as sl
 import jaxgear as jg
 from jaxgear.models import twospeed
 
-# MODEL.md Sec. 5, Hz (engaged, k_b = 3.5e7 N/m, mean mesh stiffness, teeth in contact).
+# specification S5 (docs/model.md), Hz (engaged, k_b = 3.5e7 N/m, mean mesh stiffness, teeth in contact).
 MODEL_FREQUENCIES = {
     1: [6.46, 27.52, 179.04, 266.04, 336.87, 336.87, 392.72, 565.57, 565.57, 624.39, 895.87,
         1632.31, 1632.31, 1739.34, 1739.34, 6982.70, 8254.18, 79756.9],
@@ -18,7 +19,7 @@ MODEL_FREQUENCIES = {
 
 
 def numpy_assembly(gear):
-    """M and K from Tables 1-2 and MODEL.md Sec. 2, written out by hand (19 coordinates, no theta_s)."""
+    """M and K from Tables 1-2 and the specification's Sec. S2, written out by hand (19 coordinates, no theta_s)."""
     d = np.radians
     I = dict(m=0.04, s=0.0113, h=1.398, v=135.120)
     Ip, Ig, rp, rg = {1: (7.619e-5, 0.006, 0.0214, 0.0658), 2: (0.009, 8.711e-5, 0.0861, 0.0340)}[gear]

@@ -1,4 +1,5 @@
-"""Agreement with scipy's DOP853 (rtol 1e-11) on the same vector field, and step convergence (MODEL.md 7.10)."""
+"""Agreement with scipy's DOP853 (rtol 1e-11) on the same vector field, and step convergence
+(the specification, Sec. S7 check 10; docs/model.md)."""
 
 import numpy as np
 import pytest
@@ -60,7 +61,8 @@ def test_default_rk4_matches_dop853(reference):
 
 
 def test_halving_the_default_step_changes_regular_motion_little():
-    """MODEL.md 7.10: for regular motion halving h changes the Poincare points by < 1e-6 in X."""
+    """Specification S7 check 10 (docs/model.md): for regular motion halving h changes the Poincare points
+    by < 1e-6 in X."""
     kw = dict(gear=2, rpm=3000.0, transient=300, periods=68, samples_per_period=1)
     base = jg.simulate(**kw)
     fine = jg.simulate(steps=2 * base.steps_per_period, **kw)

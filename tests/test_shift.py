@@ -28,7 +28,7 @@ def down():
 def test_capacity_is_the_papers():
     p = Params()
     T = float(cone_torque_capacity(p.cone_friction, p.cone_radius, p.cone_angle, p.axial_load))
-    assert T == pytest.approx(40.925, abs=1e-3)  # MODEL.md Sec. 1.3
+    assert T == pytest.approx(40.925, abs=1e-3)  # the specification, Sec. S1.3 (docs/model.md)
     assert float(cone_torque_capacity(0.3, 0.0475, p.cone_angle, -350.0)) == 0.0  # withdrawn sleeve loads no cone
 
 
@@ -135,7 +135,7 @@ def test_fig6_accelerations_match_simulate():
                                [sim.objective(f"rms_acc_{a}_p") for a in "xyz"], rtol=1e-12)
     np.testing.assert_allclose(ds["rms_acceleration"].sel(gear=1, rpm=1750.0, shaft="output").values,
                                [sim.objective(f"rms_acc_{a}_g0") for a in "xyz"], rtol=1e-12)
-    # identical isotropic supports: x : y : z of a body follow its line of action (MODEL.md Sec. 6)
+    # identical isotropic supports: x : y : z of a body follow its line of action (specification S6, docs/model.md)
     v = ds["rms_acceleration"].sel(gear=1, rpm=1750.0, shaft="input").values
     assert v[1] / v[0] == pytest.approx(0.884 / 0.296, rel=0.05)
 

@@ -1,4 +1,5 @@
-"""Rigid-body mode, static equilibrium and the closed forms of MODEL.md Secs. 3 and 7.4."""
+"""Rigid-body mode, static equilibrium and the closed forms of the specification
+(docs/model.md), Secs. S3 and S7 check 4."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -71,7 +72,7 @@ def test_static_equilibrium_is_a_fixed_point_of_the_integration():
 def test_unbalanced_load_accelerates_uniformly():
     p = jg.Params(load_torque_model="given", load_torque=254.702, **QUIET)
     m = twospeed.assemble(p, 1, 3000.0)
-    np.testing.assert_allclose(twospeed.rigid_acceleration(m), 147.1, rtol=2e-3)  # MODEL.md Sec. 3
+    np.testing.assert_allclose(twospeed.rigid_acceleration(m), 147.1, rtol=2e-3)  # specification S3 (docs/model.md)
     y = twospeed.static_equilibrium(m)
     acc = twospeed.vector_field(0.0, y, m)[20:]
     # quasi-static: every body accelerates rigidly with psiddot rho
@@ -80,7 +81,7 @@ def test_unbalanced_load_accelerates_uniformly():
 
 @pytest.mark.parametrize("gear, c_n, omega_c", [(1, 1166.8, 56107.5), (2, 854.9, 86069.4)])
 def test_derived_mesh_values_of_model_md(gear, c_n, omega_c):
-    """MODEL.md Sec. 4.2: masses 2I/r^2, mesh damping from zeta = 0.07, mesh natural frequency."""
+    """Specification S4.2 (docs/model.md): masses 2I/r^2, mesh damping from zeta = 0.07, mesh natural frequency."""
     p = jg.Params()
     m = twospeed.assemble(p, gear, 3000.0)
     np.testing.assert_allclose(m.mesh_damping, [c_n, 1354.0], rtol=1e-4)
@@ -91,7 +92,7 @@ def test_derived_mesh_values_of_model_md(gear, c_n, omega_c):
     np.testing.assert_allclose(table.mesh_damping, [806.4, 3291.8])
     merged = twospeed.assemble(p.replace(mesh_inertia="pinion+sleeve"), 1, 3000.0)
     if gear == 1:
-        np.testing.assert_allclose(merged.mesh_damping[0], 3468.0, rtol=1e-3)  # MODEL.md 9.9: 3x
+        np.testing.assert_allclose(merged.mesh_damping[0], 3468.0, rtol=1e-3)  # the specification, S9 item 9: 3x
 
 
 @pytest.mark.slow

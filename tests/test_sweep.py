@@ -124,7 +124,7 @@ def test_lyapunov_exponent_of_the_linear_branch_is_minus_zeta():
 def test_gearbox_exponent_separates_regular_and_chaotic_points():
     ds = bifurcation(gear=2, rpm=np.array([2000.0, 8000.0]), lyapunov=True)
     mle = ds["mle"].values
-    assert mle[0] < 0 and mle[1] > 1000  # MODEL.md Sec. 7: ~ -40 1/s regular, 3200 1/s at 8000 rpm
+    assert mle[0] < 0 and mle[1] > 1000  # specification S7 (docs/model.md): ~ -40 1/s regular, 3200 1/s at 8000 rpm
     assert ds["regime"].values[1] == "chaotic" and ds["regime"].values[0].startswith("periodic")
     np.testing.assert_allclose(ds["mle_per_period"].values, mle * 60 / (86 * np.array([2000.0, 8000.0])), rtol=1e-12)
 

@@ -1,4 +1,5 @@
-"""Newton's third law at every mesh and every torsional coupling (MODEL.md Sec. 7.7)."""
+"""Newton's third law at every mesh and every torsional coupling (the specification,
+Sec. S7 check 7; docs/model.md)."""
 
 import numpy as np
 import pytest
