@@ -39,6 +39,7 @@ COLOURS = tuple(plt.style.library[STYLE]["axes.prop_cycle"].by_key()["color"])
 FORWARD, BACKWARD = COLOURS[0], COLOURS[2]  # blue, red: apart in lightness and in the blue-yellow axis
 EXPONENT_CMAP = "berlin"  # diverging about MLE = 0 (Crameri's scientific colour maps, matplotlib >= 3.10)
 SEQUENTIAL_CMAP = "cividis"  # one-signed fields (PPV)
+PHYSICAL_GREY = "0.35"  # a secondary axis in physical units (`_physical_axis`): apart from the panel's own
 CAPTION_INCHES = 0.16  # the strip at the bottom of a figure kept for its caption
 _DIMENSIONLESS = {"1", "-", "—"}
 _UNIT_NAMES = {"rev/min": "rpm"}
@@ -128,10 +129,96 @@ def axis_label(ds, name: str) -> str:
     return label(name.replace("_", " "), unit_of(ds, name))
 
 
-def _var_label(ds, var: str, text: str | None = None) -> str:
-    """'text (unit)' for a data variable of `ds` (its `units` attribute; dimensionless if it has none)."""
-    units = ds[var].attrs.get("units", "1") if isinstance(ds, xr.Dataset) and var in ds else "1"
+def _var_label(ds, var: str, text: str | None = None, of: str | None = None) -> str:
+    """'text (unit)' for a data variable of `ds` (its `units` attribute; dimensionless if it has none).
+
+    For a variable of an observable that states its meaning (its `meaning` attribute, from
+    `Model.observable_meaning`) and is dimensionless, `of` with "{}" replaced by the meaning
+    instead: "PPV of x_m2 / s (s = 40 um, half backlash)" where "(-)" would say nothing.
+    """
+    attrs = ds[var].attrs if isinstance(ds, xr.Dataset) and var in ds else {}
+    units = attrs.get("units", "1")
+    meaning = attrs.get("meaning")
+    if of is not None and meaning and str(units).strip() in _DIMENSIONLESS:
+        return _wrapped(of.format(meaning))
     return label(text or var, units)
+
+
+def _wrapped(text: str, width: int = 28) -> str:
+    """A long label on two lines, broken before its last parenthesis: "PPV of x_m2 / s\n(s = 40 um, half backlash)"."""
+    head, sep, tail = text.rpartition(" (")
+    return f"{head}\n({tail}" if sep and head and len(text) > width else text
+
+
+def _physical_axis(ax, ds, var: str, what: str = "{}") -> None:
+    """A secondary axis on the right of `ax` in the physical unit of `var` (value x `physical_scale`), where
+    the dataset gives one: micrometres for metres, labelled `what` with "{}" replaced by the quantity
+    ("x_m2 (um)", from the meaning "x_m2 / s (...)")."""
+    attrs = ds[var].attrs if isinstance(ds, xr.Dataset) and var in ds else {}
+    scale = attrs.get("physical_scale")
+    try:
+        scale = float(scale)
+    except (TypeError, ValueError):
+        return
+    if not np.isfinite(scale) or scale <= 0:
+        return
+    unit = str(attrs.get("physical_units", "")).strip()
+    factor, shown = (scale * 1e6, "um") if unit == "m" else (scale, unit or "unit unknown")
+    meaning = str(attrs.get("meaning", var))
+    quantity = meaning.split(" / ")[0].strip() if " / " in meaning else var
+    axis = ax.secondary_yaxis("right", functions=(lambda v: v * factor, lambda v: v / factor))
+    axis.set_ylabel(f"{what.format(quantity)} ({shown})", color=PHYSICAL_GREY)
+    axis.tick_params(colors=PHYSICAL_GREY)
+    axis.spines["right"].set_color(PHYSICAL_GREY)
+    engine = ax.figure.get_layout_engine()
+    if isinstance(engine, ConstrainedLayoutEngine):  # room for the right-hand label beside the next panel's
+        engine.set(wspace=max(engine.get()["wspace"], 0.06))
+
+
+def log_spaced(values) -> bool:
+    """Whether `values` are geometrically spaced (at least 3 of them, all > 0, their ratios equal to 1e-9):
+    a parameter axis made with `A:B:N:log` (np.geomspace), drawn on a log axis."""
+    v = np.ravel(np.asarray(values, dtype=float))
+    if v.size < 3 or not np.all(np.isfinite(v)) or not np.all(v > 0):
+        return False
+    ratios = v[1:] / v[:-1]
+    return bool(ratios[0] != 1.0 and np.all(np.abs(ratios / ratios[0] - 1.0) <= 1e-9))
+
+
+def _log_scale(values) -> bool:
+    """A parameter axis drawn logarithmically: log-spaced values, or positive ones spanning more than 20x."""
+    v = np.ravel(np.asarray(values, dtype=float))
+    return log_spaced(v) or bool(v.size > 2 and np.all(v > 0) and v.max() / v.min() > 20)
+
+
+# the regimes a sweep finds (`jaxgear.analysis.classify`), each with a marker and a colour of the cycle
+REGIME_MARKS = {"periodic-1": ("o", COLOURS[1]), "periodic-2": ("s", COLOURS[4]),
+                "periodic-k (k > 2)": ("D", COLOURS[5]), "quasi-periodic": ("^", COLOURS[9]),
+                "irregular": ("v", COLOURS[3]), "chaotic": ("*", COLOURS[6]), "failed": ("x", "k")}
+
+
+def regime_class(regime: str) -> str:
+    """The key of `REGIME_MARKS` a regime falls in ('periodic-3' and up are one class; unknown: 'irregular')."""
+    regime = str(regime)
+    if regime in REGIME_MARKS:
+        return regime
+    if regime.startswith("periodic-"):
+        return "periodic-k (k > 2)"
+    return "irregular"
+
+
+def _mark_regimes(ax, x, y, regime, shown: set) -> None:
+    """Each point (x, y) marked with its regime's marker and colour (`REGIME_MARKS`), failed points at y = 0;
+    each regime named once in the legend (`shown`: those named already)."""
+    x, y = np.ravel(x), np.ravel(np.asarray(y, dtype=float))
+    classes = np.array([regime_class(r) for r in np.ravel(regime)])
+    for name, (marker, colour) in REGIME_MARKS.items():
+        at = classes == name
+        if at.any():
+            ys = np.where(np.isfinite(y[at]), y[at], 0.0)
+            ax.plot(x[at], ys, marker, ls="none", ms=5, mfc=colour, mec="k", mew=0.4, color=colour, zorder=3,
+                    label=None if name in shown else name)
+            shown.add(name)
 
 
 # --- captions and metadata -------------------------------------------------------------------
@@ -330,21 +417,24 @@ def simulation_figure(ds: xr.Dataset, path: str | Path, *, periods: int | None =
         ax.plot(t, X[-n_show:], lw=0.8)
         for level in (-1, 1):
             ax.axhline(level, color="0.6", lw=0.6, ls="--")
-        ax.set(xlabel=t_label, ylabel=_var_label(ds, name), title=f"{name}: time history (last {periods} periods)")
+        ax.set(xlabel=t_label, ylabel=_var_label(ds, name, of="{}"), title=f"{name}: time history (last {periods} periods)")
+        _physical_axis(ax, ds, name)
         ax = axes[row, 1]
         ax.plot(X, Xd, lw=0.3, color=COLOURS[0], alpha=0.7)
         ax.plot(ds["poincare_" + name].values, ds["poincare_" + name + "_dot"].values, ".", ms=3, color=COLOURS[2],
                 label="Poincare (t = k T)")
         for level in (-1, 1):
             ax.axvline(level, color="0.6", lw=0.6, ls="--")
-        ax.set(xlabel=_var_label(ds, name), ylabel=_var_label(ds, name + "_dot"), title="phase portrait")
+        ax.set(xlabel=_var_label(ds, name, of="{}"), ylabel=_var_label(ds, name + "_dot", of="rate of {}"),
+               title="phase portrait")
         ax.legend(loc="upper right", fontsize=8)
         ax = axes[row, 2]
         order = ds["order"].values
         keep = order <= max_order
         ax.plot(order[keep], ds["spectrum_" + name].values[keep], lw=0.8)
         ax.set(xlabel=label("frequency / forcing frequency", ds["order"].attrs.get("units", "1")),
-               ylabel=_var_label(ds, "spectrum_" + name, f"amplitude of {name}"), title=f"FFT of {name}")
+               ylabel=_var_label(ds, "spectrum_" + name, f"amplitude of {name}", of="amplitude of {}"),
+               title=f"FFT of {name}")
     status = ds.attrs.get("status", "ok")
     freq = f" (f_h = {ds.attrs['mesh_frequency_hz']:.1f} Hz)" if "mesh_frequency_hz" in ds.attrs else ""
     fig.suptitle(
@@ -360,23 +450,21 @@ def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
     """Bifurcation diagram(s) with PPV and RMS beneath (the paper's layout); forward blue, backward red
     (`FORWARD`, `BACKWARD` of the colour-blind-safe cycle).
 
-    The horizontal axis is the sweep axis (speed, or the parameter when one speed is given);
-    for a 2-D sweep the PPV of the first observable is drawn as a colour map instead.
+    The horizontal axis is the sweep axis (speed, or the parameter when one speed is given),
+    logarithmic for log-spaced values (`log_spaced`); with exponents, a panel of the MLE with
+    each point's regime marked (`REGIME_MARKS`). For a 2-D sweep (speed x parameter) the PPV
+    of the first observable is drawn as a colour map instead and, with exponents, the exponent
+    map beneath with its chaotic region outlined (as `chaos_map_figure` draws it), the parameter
+    axis logarithmic for log-spaced values. Axes of observables say their meaning (the
+    variables' `meaning`), and the PPV panels their physical size on the right where the
+    dataset gives a `physical_scale`.
     """
     names = observable_names(ds)
     param = ds.attrs.get("param")
     speed = ds.attrs.get("speed_axis") or None
     axes_2d = [d for d in (speed, param) if d and d in ds.dims and ds.sizes[d] > 1]
     if len(axes_2d) == 2:
-        fig, ax = plt.subplots(figsize=(10, 6), constrained_layout=True)
-        ppv = ds["ppv_" + names[0]]
-        if "direction" in ppv.dims:
-            ppv = ppv.isel(direction=0)
-        mesh = ax.pcolormesh(ds[speed].values, ds[param].values, ppv.transpose(param, speed).values, shading="nearest",
-                             cmap=SEQUENTIAL_CMAP)
-        fig.colorbar(mesh, ax=ax, label=_var_label(ds, "ppv_" + names[0], f"PPV {names[0]}"))
-        ax.set(xlabel=axis_label(ds, speed), ylabel=axis_label(ds, param), title=f"PPV of {names[0]} ({ds.attrs['sweep']})")
-        return save_figure(fig, path, ds)
+        return _bifurcation_map(ds, path, names[0], speed, param)
     axis = axes_2d[0] if axes_2d else (speed if speed in ds.dims else param)
     other = [d for d in (speed, param) if d and d in ds.dims and d != axis]
     sel = {d: 0 for d in other}
@@ -389,6 +477,7 @@ def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
                              gridspec_kw=dict(height_ratios=[3, 1, 1] + [1] * with_mle))
     x = ds[axis].values
     for col, name in enumerate(names):
+        shown: set = set()
         for d, direction in enumerate(directions):
             sub = ds.isel(**sel, **({"direction": d} if "direction" in ds.dims else {}))
             P = sub[name]
@@ -407,20 +496,54 @@ def bifurcation_figure(ds: xr.Dataset, path: str | Path) -> Path:
                 if "member" in mle.dims:
                     mle = mle.max("member")
                 axes[3, col].plot(x, mle.values, color=c, lw=1, label=direction)
+                if "regime" in sub and "member" not in sub["regime"].dims:
+                    _mark_regimes(axes[3, col], x, mle.values, sub["regime"].values, shown)
         for level in (-1, 1):
             axes[0, col].axhline(level, color="0.6", lw=0.6, ls="--")
-        axes[0, col].set(ylabel=_var_label(ds, name, f"{name} at the Poincare section"), title=f"bifurcation diagram of {name}")
-        axes[1, col].set(ylabel=_var_label(ds, "ppv_" + name, f"PPV {name}"))
-        axes[2, col].set(ylabel=_var_label(ds, "rms_" + name, f"RMS {name}"))
+        axes[0, col].set(ylabel=_var_label(ds, name, f"{name} at the Poincare section", of="{} at the Poincare section"),
+                         title=f"bifurcation diagram of {name}")
+        axes[1, col].set(ylabel=_var_label(ds, "ppv_" + name, f"PPV {name}", of="PPV of {}"))
+        _physical_axis(axes[1, col], ds, "ppv_" + name, "PPV of {}")
+        axes[2, col].set(ylabel=_var_label(ds, "rms_" + name, f"RMS {name}", of="RMS of {}"))
         if with_mle:
             axes[3, col].axhline(0.0, color="0.6", lw=0.6)
             axes[3, col].set(ylabel=_var_label(ds, "mle", "MLE"))
+            if shown:
+                axes[3, col].legend(fontsize=7, ncol=2, loc="best", title="regime", title_fontsize=7)
         axes[-1, col].set(xlabel=axis_label(ds, axis))
+        if axis == param and log_spaced(x):
+            axes[-1, col].set_xscale("log")
         axes[1, col].legend(fontsize=8)
     where = ", ".join(f"{d} = {ds[d].values[0]:g}" for d in other)
     gear = f"gear {ds.attrs['gear']}, " if "gear" in ds.attrs else ""
     fig.suptitle(f"jaxgear {ds.attrs['model']}: {gear}{ds.attrs['sweep']} sweep over {axis}"
                  + (f" ({where})" if where else "") + f", {ds.attrs['n_points']} points in {ds.attrs['elapsed_s']:.0f} s")
+    return save_figure(fig, path, ds)
+
+
+def _bifurcation_map(ds: xr.Dataset, path, name: str, speed: str, param: str) -> Path:
+    """A 2-D sweep: the PPV of `name` over (speed, parameter) and, with exponents, the exponent map beneath."""
+    with_mle = "mle" in ds
+    fig, axes = plt.subplots(1 + with_mle, 1, figsize=(10, 6 + 4.5 * with_mle), sharex=True, squeeze=False,
+                             constrained_layout=True)
+    ax = axes[0, 0]
+    ppv = ds["ppv_" + name]
+    if "direction" in ppv.dims:
+        ppv = ppv.isel(direction=0)
+    if "member" in ppv.dims:
+        ppv = ppv.max("member")
+    y = ds[param].values
+    mesh = ax.pcolormesh(ds[speed].values, y, ppv.transpose(param, speed).values, shading="nearest",
+                         cmap=SEQUENTIAL_CMAP)
+    fig.colorbar(mesh, ax=ax, label=_var_label(ds, "ppv_" + name, f"PPV {name}", of="PPV of {}"))
+    ax.set(ylabel=axis_label(ds, param), title=f"PPV of {name} ({ds.attrs['sweep']})")
+    if with_mle:
+        _exponent_map(fig, axes[1, 0], ds, param, speed)
+        axes[1, 0].set(ylabel=axis_label(ds, param), title="maximal Lyapunov exponent, chaotic region outlined")
+    for row in axes[:, 0]:
+        if _log_scale(y):
+            row.set_yscale("log")
+    axes[-1, 0].set(xlabel=axis_label(ds, speed))
     return save_figure(fig, path, ds)
 
 
@@ -470,13 +593,45 @@ def branch_figure(branch: xr.Dataset, path: str | Path, *, sweep: xr.Dataset | N
                 ax.plot([], [], "-", color=colour, label=b.attrs.get("label", f"period-{b.attrs.get('periods', '?')} branch"))
         ax.plot([], [], "-", color="k", label="stable orbit")
         ax.plot([], [], "--", color="k", label="unstable orbit")
-        ax.set(ylabel=_var_label(branch, f"ppv_{name}", f"PPV {name}"))
+        ax.set(ylabel=_var_label(branch, f"ppv_{name}", f"PPV {name}", of="PPV of {}"))
         ax.legend(fontsize=7, loc="best")
     period = branch.attrs.get("periods", 1)
     axes[-1, 0].set(xlabel=axis_label(branch, param))
     axes[0, 0].set_title(f"{branch.attrs.get('model', '')}: period-{period} orbits by continuation "
                          f"({branch.attrs.get('stop_reason', '').split(':')[0]})", fontsize=9)  # the why is in attrs
     return save_figure(fig, path, branch)
+
+
+def _exponent_map(fig, ax, ds: xr.Dataset, param: str, speed: str = "rpm") -> None:
+    """The exponent over (`speed`, `param`) on `ax`, its colour bar, the chaotic region outlined (see `chaos_map_figure`)."""
+    mle = ds["mle"]
+    if "direction" in mle.dims:
+        mle = mle.isel(direction=0)
+    if "member" in mle.dims:
+        mle = mle.max("member")
+    x = ds[speed].values
+    y = ds[param].values
+    Z = mle.transpose(param, speed).values
+    lim = np.nanmax(np.abs(Z)) if np.isfinite(Z).any() else 1.0
+    lim = lim if lim > 0 else 1.0
+    mesh = ax.pcolormesh(x, y, Z, shading="nearest", cmap=EXPONENT_CMAP, vmin=-lim, vmax=lim)
+    fig.colorbar(mesh, ax=ax, label=_var_label(ds, "mle", "maximal Lyapunov exponent"))
+    raw = chaos_mask(ds)
+    if "member" in raw.dims:
+        raw = raw.any("member")
+    raw = raw.transpose(param, speed).values.astype(bool)
+    C = clean_chaos_mask(raw)
+    if 0 < C.sum() < C.size and len(x) > 1 and len(y) > 1:
+        for colour, width in (("w", 2.6), ("k", 1.1)):
+            ax.contour(x, y, C.astype(float), levels=[0.5], colors=colour, linewidths=width)
+        ax.plot([], [], "-", color="k", lw=1.1, label="chaotic region (isolated points removed)")
+    dropped = raw & ~C
+    if dropped.any():
+        iy, ix = np.nonzero(dropped)
+        ax.plot(x[ix], y[iy], "x", color="k", ms=5, mew=1.0, label="isolated chaotic point (not outlined)",
+                path_effects=[patheffects.withStroke(linewidth=2.6, foreground="w")])
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="upper right", framealpha=0.8)
 
 
 @_styled
@@ -493,31 +648,9 @@ def chaos_map_figure(ds: xr.Dataset, path: str | Path) -> Path:
     if "rpm" not in ds.dims:
         return mle_curves_figure(ds, path)
     param = ds.attrs["param"]
-    mle = ds["mle"]
-    if "direction" in mle.dims:
-        mle = mle.isel(direction=0)
-    x = ds["rpm"].values
-    y = ds[param].values
-    Z = mle.transpose(param, "rpm").values
     fig, ax = plt.subplots(figsize=(10, 5.5), constrained_layout=True)
-    lim = np.nanmax(np.abs(Z)) if np.isfinite(Z).any() else 1.0
-    lim = lim if lim > 0 else 1.0
-    mesh = ax.pcolormesh(x, y, Z, shading="nearest", cmap=EXPONENT_CMAP, vmin=-lim, vmax=lim)
-    fig.colorbar(mesh, ax=ax, label=_var_label(ds, "mle", "maximal Lyapunov exponent"))
-    raw = chaos_mask(ds).transpose(param, "rpm").values.astype(bool)
-    C = clean_chaos_mask(raw)
-    if 0 < C.sum() < C.size and len(x) > 1 and len(y) > 1:
-        for colour, width in (("w", 2.6), ("k", 1.1)):
-            ax.contour(x, y, C.astype(float), levels=[0.5], colors=colour, linewidths=width)
-        ax.plot([], [], "-", color="k", lw=1.1, label="chaotic region (isolated points removed)")
-    dropped = raw & ~C
-    if dropped.any():
-        iy, ix = np.nonzero(dropped)
-        ax.plot(x[ix], y[iy], "x", color="k", ms=5, mew=1.0, label="isolated chaotic point (not outlined)",
-                path_effects=[patheffects.withStroke(linewidth=2.6, foreground="w")])
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7, loc="upper right", framealpha=0.8)
-    if len(y) > 2 and np.all(y > 0) and y.max() / y.min() > 20:
+    _exponent_map(fig, ax, ds, param)
+    if _log_scale(ds[param].values):
         ax.set_yscale("log")
     gear = f"gear {ds.attrs['gear']}, " if "gear" in ds.attrs else ""
     ax.set(xlabel=axis_label(ds, "rpm"), ylabel=axis_label(ds, param),
@@ -539,7 +672,7 @@ def chaos_sensitivity_figure(frac: xr.Dataset, path: str | Path, *, band=None) -
     a2.plot(v, frac["last_chaotic_rpm"].values, "^-", label="last chaotic speed")
     a2.set(xlabel=axis_label(frac, param), ylabel=label("input speed", "rev/min"))
     a2.legend(fontsize=8)
-    if np.all(v > 0) and v.max() / v.min() > 20:
+    if log_spaced(v) or (np.all(v > 0) and v.max() / v.min() > 20):
         a2.set_xscale("log")
     return save_figure(fig, path, frac)
 
@@ -554,6 +687,8 @@ def mle_curves_figure(ds: xr.Dataset, path: str | Path) -> Path:
         mle = mle.isel(direction=0)
     if "rpm" not in ds.dims:
         ax.plot(ds[param].values, mle.values, lw=1)
+        if log_spaced(ds[param].values):
+            ax.set_xscale("log")
     elif param is None:
         ax.plot(ds["rpm"].values, mle.values, lw=1)
     else:
