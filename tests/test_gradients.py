@@ -206,7 +206,7 @@ def test_cli_sensitivity_json_matches_simulate(tmp_path, capsys):
                  "--objective", "rms_Xm2", "--out", str(tmp_path / "s.nc")])
     assert code == 0
     printed = [line for line in capsys.readouterr().out.splitlines() if "rms_Xm2 =" in line][0]
-    assert float(printed.split("=")[1]) == pytest.approx(data["value"], rel=1e-12)
+    assert float(printed.split("=", 1)[1].split()[0]) == pytest.approx(data["value"], rel=1e-12)
 
 
 def test_cli_errors_are_one_line(tmp_path, capsys):

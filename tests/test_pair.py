@@ -102,7 +102,7 @@ def test_cli_pair_simulate_and_sensitivity(tmp_path, capsys):
     import json
 
     data = json.loads((tmp_path / "s.json").read_text())
-    assert data["value"] == pytest.approx(float(printed.split("=")[1]), rel=1e-12)
+    assert data["value"] == pytest.approx(float(printed.split("=", 1)[1].split()[0]), rel=1e-12)
     assert main(["sensitivity", "--model", "gear_pair", "--objective", "rms_Xm2x", "--out", str(tmp_path / "b.json")]) == 2
     assert "not available for gear_pair" in capsys.readouterr().err
 
