@@ -90,9 +90,9 @@ def test_sweep_long_names_carry_the_meaning_and_the_scale(gear2_map, tmp_path):
 def test_a_swept_scale_is_not_stated_as_fixed():
     m = jg.TwoSpeed(gear=2)
     assert observable_meaning(m, "Xm2") == (MEANING, 4e-5, "m")
-    assert observable_meaning(m, "Xm2", "bearing_stiffness", [1e7, 1e9]) == (MEANING, 4e-5, "m")
-    assert observable_meaning(m, "Xm2", "backlash", [2e-5, 8e-5]) == \
-        ("x_m2 / s (its scale varies with backlash)", None, "m")
+    assert observable_meaning(m, "Xm2", "bearing_stiffness") == (MEANING, 4e-5, "m")
+    assert observable_meaning(m, "Xm2", "rpm") == (MEANING, 4e-5, "m")
+    assert observable_meaning(m, "Xm2", "backlash") == ("x_m2 / s (its scale varies with backlash)", None, "m")
 
 
 def test_simulation_names_its_observables_and_gives_metres_beside(tmp_path, drawn):

@@ -33,20 +33,25 @@ AXIS_NAMES = {"rpm": "input (pinion) speed"}
 _UNIT_WORDS = {"rev/min": "rpm"}
 
 
-def observable_meaning(model: Model, name: str, param: str | None = None, values=None) -> tuple[str, float | None, str]:
-    """`model.observable_meaning(name)` as it holds over a sweep of `param` over `values`.
+def observable_meaning(model: Model, name: str, param: str | None = None) -> tuple[str, float | None, str]:
+    """`model.observable_meaning(name)` as it holds over a sweep of `param`.
 
     Where the swept parameter changes the meaning (a sweep of the twospeed model's backlash
     changes s), the text keeps the quantity and says that its scale varies, and no scale is given.
+    Whether it does is asked of the model at values of its own (its value x 1.5, / 1.5, + 1), not
+    at the sweep's: every chunk of a chunked map gets the same attributes.
     """
     text, scale, unit = model.observable_meaning(name)
     scale = None if scale is None else float(scale)
-    if param is not None and values is not None and np.size(values):
-        v = np.ravel(np.asarray(values, dtype=float))
-        for value in dict.fromkeys((float(v[0]), float(v[-1]))):
+    if param is not None:
+        try:
+            base = float(model.value(param))
+        except Exception:  # not a scalar of the model's own: nothing to probe
+            return text, scale, unit
+        for value in (base * 1.5, base / 1.5, base + 1.0):
             try:
                 other_text, other_scale, other_unit = model.replace(**{param: value}).observable_meaning(name)
-            except Exception:  # a value the model cannot take alone here: the sweep's meaning is the model's
+            except Exception:  # a value the model cannot take: another probe says it
                 continue
             other_scale = None if other_scale is None else float(other_scale)
             if (other_text, other_scale, other_unit) != (text, scale, unit):
@@ -153,7 +158,7 @@ def sweep_dataset(model: Model, grid: Grid, param, res: dict, sweep, directions,
         Pd = np.where(ok[..., None], res["poincare_rate"][..., j], np.nan)
         mx, mn = res["maximum"][..., j], res["minimum"][..., j]
         mean, ms = res["mean"][..., j], res["mean_square"][..., j]
-        meaning = observable_meaning(model, name, param, values)
+        meaning = observable_meaning(model, name, param)
         data[name] = (dims + ["sample"], shape(P), observable_attrs(meaning, "{} at the Poincare section"))
         data[name + "_dot"] = (dims + ["sample"], shape(Pd),
                                observable_attrs(meaning, "rate of {} at the Poincare section", scaled=False))
