@@ -25,6 +25,8 @@ from typing import Any
 import equinox as eqx
 import numpy as np
 
+from jaxgear.units import UnitError, split_quantity, to_si
+
 __all__ = ["Params", "ParameterSet", "ParameterError", "FIELD_INFO", "field_info", "number", "choice",
            "harmonics", "attribute_value", "check_integer"]
 
@@ -55,9 +57,22 @@ _CHOICES = {
 }
 
 
-def number(default, unit, doc, kind="positive"):
-    """A numeric parameter field (a JAX leaf) with its unit, meaning and allowed range `kind`."""
-    return eqx.field(default=default, metadata=dict(unit=unit, doc=doc, kind=kind))
+def number(default, unit, doc, kind="positive", called=None):
+    """A numeric parameter field (a JAX leaf) with its unit, meaning and allowed range `kind`.
+
+    `called`: what messages call the field beside its name, where the name alone misleads
+    (`backlash` is the half backlash: "backlash (the half backlash)").
+    """
+    meta = dict(unit=unit, doc=doc, kind=kind)
+    if called is not None:
+        meta["called"] = called
+    return eqx.field(default=default, metadata=meta)
+
+
+def _saying_what_it_is(field: dataclasses.Field, err: ParameterError) -> ParameterError:
+    """`err` with what the field is called appended, where that is declared ("[backlash is the half backlash]")."""
+    called = field.metadata.get("called")
+    return ParameterError(f"{err} [{field.name} is the {called}]") if called else err
 
 
 def choice(default, doc, unit="-", choices=None):
@@ -116,7 +131,10 @@ class ParameterSet(eqx.Module):
                 hint = difflib.get_close_matches(key, list(known), n=1)
                 extra = f" (did you mean '{hint[0]}'?)" if hint else ""
                 raise ParameterError(f"unknown parameter '{key}'{extra}; `jaxgear params` lists them all")
-            updates[key] = _parse_value(known[key], raw)
+            try:
+                updates[key] = _parse_value(known[key], raw)
+            except ParameterError as err:
+                raise _saying_what_it_is(known[key], err) from None
         updates = cls._implied(updates)
         kwargs = {f.name: getattr(base, f.name) for f in dataclasses.fields(cls)}
         kwargs.update(updates)
@@ -275,7 +293,8 @@ class Params(ParameterSet):
     ste_mean: float = _num(0.0, "m", "mean static transmission error e_0j", "finite")
     ste_phase: float = _num(0.0, "rad", "phase of the STE fundamental", "finite")
     ste_harmonics: np.ndarray = _harmonics("m", "extra STE harmonics h = 2, 3, ...: rows (a_h, b_h)")
-    backlash: float = _num(40e-6, "m", "half backlash s_j (dead zone |x| <= s), all meshes")
+    backlash: float = _num(40e-6, "m", "half backlash s_j (dead zone |x| <= s; the whole tooth clearance is 2 s), "
+                           "all meshes", called="half backlash")
     mesh_damping_ratio: float = _num(0.07, "-", "mesh damping ratio zeta: c_mj = 2 zeta sqrt(k_0j m_ej)", "nonnegative")
     deadzone_width: float = _num(1e-3, "-", "smooth dead-zone width d/s (deadzone='smooth' only)", "width")
 
@@ -438,20 +457,30 @@ def _parse_value(field: dataclasses.Field, raw: Any) -> Any:
                                  f"are not guessed from a flat list")
         return arr
     if isinstance(raw, str):
-        text = raw.strip().lower()
-        scale = 1.0
-        if text.endswith("deg") and unit == "rad":
-            text, scale = text[:-3], _DEG
+        number, given = split_quantity(raw)
+        if not number:
+            raise ParameterError(f"{name} = {raw!r} is not a number ({unit}); allowed: {describe_range(field)}")
+        if not given:
+            return float(number)
         try:
-            return float(text) * scale
-        except ValueError:
-            raise ParameterError(f"{name} = {raw!r} is not a number ({unit}); allowed: {describe_range(field)}") from None
+            return to_si(number, given, unit)
+        except UnitError as err:
+            raise ParameterError(f"{name} = {raw!r}: {err}; give a number in {unit}, or with a unit of the same "
+                                 f"kind ({_unit_examples(unit)})") from None
     if isinstance(raw, (bool, np.bool_)) or not isinstance(raw, (int, float, np.floating, np.integer)):
         raise ParameterError(f"{name} = {raw!r} is not a number ({unit}); allowed: {describe_range(field)}")
     try:
         return float(raw)
     except OverflowError:
         raise ParameterError(f"{name} = {raw!r} is not allowed: too large for a number ({unit})") from None
+
+
+def _unit_examples(unit: str) -> str:
+    """Units a parameter in `unit` accepts, for messages: SI prefixes on each factor, deg for rad, rpm for rad/s."""
+    return {"m": "e.g. 40um, 0.04mm", "N/m": "e.g. 350kN/mm, 3.5e8N/m", "rad": "e.g. 20deg",
+            "rad/s": "e.g. 3000rpm", "kg m^2": "e.g. 20 g mm^2", "N m": "e.g. 2 kN m", "N": "e.g. 1.5kN",
+            "N m/rad": "e.g. 3 kN m/rad", "N m s/rad": "e.g. 5 N m s/rad", "N s/m": "e.g. 2 kN s/m",
+            "kg/m^3": "e.g. 1.2 kg/m^3"}.get(unit, "SI prefixes n, u, m, c, k, M, G on its factors")
 
 
 def _number_text(name: str, unit: str, text: str) -> float:
@@ -490,44 +519,55 @@ def _is_concrete(v) -> bool:
 
 def _validate(p: ParameterSet) -> None:
     for f in dataclasses.fields(p):
-        field = f
-        name, kind, unit = f.name, f.metadata["kind"], f.metadata["unit"]
-        v = getattr(p, name)
-        if kind == "static":
-            if isinstance(f.default, bool) or _choices(f):
-                allowed = (True, False) if isinstance(f.default, bool) else _choices(f)
-                if v not in allowed:
-                    raise ParameterError(f"{name} = {v!r} is not allowed: must be {describe_range(field)}")
-            elif not (isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) and v >= 1):
-                raise ParameterError(f"{name} = {v!r} is not allowed: must be an integer >= 1")
-            elif v > MAX_TEETH:
-                raise ParameterError(f"{name} = {v!r} is not allowed: must be an integer <= {MAX_TEETH}")
-            continue
-        if not _is_concrete(v):
-            continue
-        if v is None or isinstance(v, (bool, np.bool_, str, bytes)) or (
-                kind != "harmonics" and isinstance(v, (list, tuple, dict))):
-            raise ParameterError(f"{name} = {v!r} is not a number ({unit}); allowed: {describe_range(field)} "
-                                 "(a number, or an array of them)")
         try:
-            arr = np.asarray(v, dtype=float)
-        except (TypeError, ValueError):
-            raise ParameterError(f"{name} = {v!r} is not a number ({unit}); allowed: {describe_range(field)}") from None
-        if kind == "harmonics":
-            if arr.ndim != 2 or arr.shape[-1] != f.metadata.get("width", 2):
-                raise ParameterError(f"{name} has shape {arr.shape}: must be {describe_range(f)} ({unit})")
-            if not np.all(np.isfinite(arr)):
-                raise ParameterError(f"{name} contains NaN or inf: all coefficients must be finite ({unit})")
-            continue
-        shown = arr.tolist() if arr.ndim == 0 else f"array{list(arr.shape)}"
-        if np.any(np.isnan(arr)):
-            raise ParameterError(f"{name} = nan {unit} is not allowed: must be {describe_range(field)} {unit}")
-        if kind == "ratio":
-            ok = _RANGES[kind][0](arr)
-        else:
-            ok = np.all(np.isfinite(arr)) and _RANGES[kind][0](arr)
-        if not ok:
-            raise ParameterError(f"{name} = {shown} {unit} is not allowed: must be {describe_range(field)} ({unit})")
+            _validate_field(p, f)
+        except ParameterError as err:
+            raise _saying_what_it_is(f, err) from None
+    _validate_together(p)
+
+
+def _validate_field(p: ParameterSet, f: dataclasses.Field) -> None:
+    field = f
+    name, kind, unit = f.name, f.metadata["kind"], f.metadata["unit"]
+    v = getattr(p, name)
+    if kind == "static":
+        if isinstance(f.default, bool) or _choices(f):
+            allowed = (True, False) if isinstance(f.default, bool) else _choices(f)
+            if v not in allowed:
+                raise ParameterError(f"{name} = {v!r} is not allowed: must be {describe_range(field)}")
+        elif not (isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) and v >= 1):
+            raise ParameterError(f"{name} = {v!r} is not allowed: must be an integer >= 1")
+        elif v > MAX_TEETH:
+            raise ParameterError(f"{name} = {v!r} is not allowed: must be an integer <= {MAX_TEETH}")
+        return
+    if not _is_concrete(v):
+        return
+    if v is None or isinstance(v, (bool, np.bool_, str, bytes)) or (
+            kind != "harmonics" and isinstance(v, (list, tuple, dict))):
+        raise ParameterError(f"{name} = {v!r} is not a number ({unit}); allowed: {describe_range(field)} "
+                             "(a number, or an array of them)")
+    try:
+        arr = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} = {v!r} is not a number ({unit}); allowed: {describe_range(field)}") from None
+    if kind == "harmonics":
+        if arr.ndim != 2 or arr.shape[-1] != f.metadata.get("width", 2):
+            raise ParameterError(f"{name} has shape {arr.shape}: must be {describe_range(f)} ({unit})")
+        if not np.all(np.isfinite(arr)):
+            raise ParameterError(f"{name} contains NaN or inf: all coefficients must be finite ({unit})")
+        return
+    shown = arr.tolist() if arr.ndim == 0 else f"array{list(arr.shape)}"
+    if np.any(np.isnan(arr)):
+        raise ParameterError(f"{name} = nan {unit} is not allowed: must be {describe_range(field)} {unit}")
+    if kind == "ratio":
+        ok = _RANGES[kind][0](arr)
+    else:
+        ok = np.all(np.isfinite(arr)) and _RANGES[kind][0](arr)
+    if not ok:
+        raise ParameterError(f"{name} = {shown} {unit} is not allowed: must be {describe_range(field)} ({unit})")
+
+
+def _validate_together(p: ParameterSet) -> None:
     # The TVMS must stay positive: |fundamental| + |harmonics| < 1 relative to k0.
     if isinstance(p, Params) and all(_is_concrete(getattr(p, n)) for n in ("tvms_ratio", "tvms_harmonics")):
         ripple = 1.0 / np.asarray(p.tvms_ratio, dtype=float) + np.sum(

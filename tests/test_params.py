@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxgear import Params, ParameterError
-from jaxgear.params import FIELD_INFO
+from jaxgear.params import FIELD_INFO, field_info
 
 
 def test_defaults_are_the_papers_tables():
@@ -116,3 +116,29 @@ def test_validation_is_skipped_for_tracers_only():
     # Construction inside jit must work (no concrete values to check) ...
     f = jax.jit(lambda k: Params(bearing_stiffness=k).bearing_stiffness)
     assert float(f(jnp.asarray(2e7))) == 2e7
+
+
+@pytest.mark.parametrize("name, text, si", [
+    ("backlash", "40um", 40e-6), ("backlash", "40 µm", 40e-6), ("backlash", "0.04mm", 40e-6),
+    ("bearing_stiffness", "350kN/mm", 3.5e8), ("bearing_stiffness", "350 N/um", 3.5e8),
+    ("bearing_stiffness", "3.5e8 N/m", 3.5e8), ("helix_angle_2", "20deg", 20 * math.pi / 180),
+    ("motor_torque", "0.15 kN m", 150.0), ("backlash", "4e-5", 4e-5)])
+def test_a_value_with_a_unit_of_its_kind_is_converted_exactly(name, text, si):
+    assert float(getattr(Params.from_dict({name: text}), name)) == pytest.approx(si, rel=1e-15)
+
+
+@pytest.mark.parametrize("name, text, said", [
+    ("backlash", "40 ft", "'ft' is not a unit"), ("backlash", "3 N", "'N' is not a unit of m"),
+    ("bearing_stiffness", "3um", "'um' is not a unit of N/m"), ("tvms_ratio", "5 mm", "not a unit of a pure number"),
+    ("helix_angle_2", "20 m/s/s", "more than one '/'")])
+def test_a_unit_of_another_kind_is_refused_in_one_line_naming_the_field(name, text, said):
+    with pytest.raises(ParameterError) as err:
+        Params.from_dict({name: text})
+    message = str(err.value)
+    assert message.startswith(f"{name} = {text!r}") and said in message and "\n" not in message
+
+
+def test_the_half_backlash_is_called_so_in_its_messages_and_its_description():
+    with pytest.raises(ParameterError, match=r"backlash = -1e-06 m is not allowed.*\[backlash is the half backlash\]"):
+        Params(backlash=-1e-6)
+    assert field_info(Params)["backlash"]["doc"].startswith("half backlash")
