@@ -9,7 +9,7 @@ The front door: the models, their parameters and every study, for any model::
 
 What importing does: it switches JAX to float64 (`jax_enable_x64`), which the physics needs
 (mesh deflections of ~1e-8 m sit beside r*theta terms of ~1e2 m, which float32 cannot
-resolve; MODEL.md Sec. 0), and nothing else (in the `jaxgear` command's own process it also
+resolve; docs/model.md, specification S0), and nothing else (in the `jaxgear` command's own process it also
 takes Ctrl-C from the first instant: `jaxgear.interrupt`). Placing work on devices is a separate, explicit
 step: the command line splits the host into one XLA device per core (`--devices N`); in
 Python call `jaxgear.placement.configure()` (one per core, or `configure(n)`) before JAX

@@ -4,7 +4,7 @@ Every numeric field is a JAX leaf, so a `Params` can be vmapped over (a batch of
 support stiffnesses, say) and differentiated. Discrete choices (teeth counts,
 model options) are static fields: changing one recompiles.
 
-Defaults are the paper's Tables 1-2 with MODEL.md's resolutions (Sec. 4, 9):
+Defaults are the paper's Tables 1-2 with the specification's (docs/model.md) resolutions (Sec. 4, 9):
 masses from m = 2 I / r^2, mesh damping from a damping ratio zeta = 0.07,
 the load torque balanced to the motor torque so the nominal speed is constant.
 
@@ -153,8 +153,13 @@ class ParameterSet(eqx.Module):
         `from_dict` refuses.
         """
         path = Path(path)
+        text = _read_config(path)
+        depth = config_depth(text)
+        if depth > MAX_CONFIG_DEPTH:
+            raise ParameterError(f"config file '{path}': brackets nested {depth} deep, more than the {MAX_CONFIG_DEPTH} "
+                                 "any parameter file needs: a parameter file is a list of name = value")
         try:
-            data = tomllib.loads(_read_config(path))
+            data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as err:
             raise ParameterError(f"config file '{path}' is not valid TOML: {err}") from None
         return cls.from_dict(_parameters_table(data, path))
@@ -302,7 +307,7 @@ class Params(ParameterSet):
     bearing_stiffness: float = _num(3.5e7, "N/m", "bearing support stiffness k_ijv, x/y/z of all four gears")
     bearing_damping: float = _num(500.0, "N s/m", "bearing support damping c_ijv, x/y/z of all four gears", "nonnegative")
 
-    # --- synchronizer (shift transients only; MODEL.md Sec. 1.3) -------------
+    # --- synchronizer (shift transients only; docs/model.md, specification S1.3) -------------
     cone_friction: float = _num(0.3, "-", "synchronizer cone friction coefficient mu_D")
     cone_radius: float = _num(0.0475, "m", "synchronizer mean cone radius R_c")
     cone_angle: float = _num(7.0 * _DEG, "rad", "synchronizer cone half-angle alpha_c", "angle")
@@ -327,7 +332,7 @@ class Params(ParameterSet):
     gate_damping: bool = _static(False, "apply mesh damping only while teeth are in contact")
     ste_rate_damping: bool = _static(True, "mesh damping on xdot_m = G qdot - edot (True) or on G qdot alone (False)")
     ste_meshes: str = _static("all", "meshes carrying the STE: 'all' or 'gear-ratio' (none on the final drive)")
-    mesh_frequency_model: str = _static("angular", "'angular' w_h = 2 pi z N/60 (MODEL.md) or 'eq3_literal' "
+    mesh_frequency_model: str = _static("angular", "'angular' w_h = 2 pi z N/60 (the specification, docs/model.md) or 'eq3_literal' "
                                         "w_h = z N/60 rad/s (the paper's Eq. 3)")
     deadzone: str = _static("exact", "backlash dead zone: 'exact' piecewise-linear or 'smooth' (for gradients)")
     load_torque_model: str = _static("balanced", "'balanced' T_load = T_m/rho_v (constant speed) or 'given'")
@@ -342,6 +347,43 @@ class Params(ParameterSet):
 
 MAX_TEETH = 100_000  # integer parameters (teeth counts): beyond this a value is a typo, and overflows int32 arithmetic
 MAX_CONFIG_BYTES = 1 << 20  # a parameter file is a few kB; anything larger is not one
+
+
+MAX_CONFIG_DEPTH = 8  # brackets and braces nested in a parameter file: a name = [list of numbers] needs 2
+
+
+def config_depth(text: str) -> int:
+    """The deepest nesting of [ ] and { } in TOML text, strings and comments skipped: counted without parsing,
+    so that a file nested without limit is refused before Python's recursive parser meets it."""
+    depth = deepest = i = 0
+    n = len(text)
+    while i < n:
+        c = text[i]
+        if c == "#":
+            i = text.find("\n", i)
+            i = n if i < 0 else i
+        elif text.startswith('"""', i) or text.startswith("'''", i):
+            quote, i = text[i], i + 3
+            while i < n and not text.startswith(quote * 3, i):
+                i += 2 if quote == '"' and text[i] == "\\" else 1  # a basic string's escapes; a literal has none
+            i += 3
+            while i < n and text[i] == quote:  # up to two quotes of the string's own before its end
+                i += 1
+            i -= 1
+        elif c == '"':
+            i += 1
+            while i < n and text[i] not in '"\n':
+                i += 2 if text[i] == "\\" else 1
+        elif c == "'":
+            end = text.find("'", i + 1)
+            i = n if end < 0 else end
+        elif c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth -= 1
+        i += 1
+    return deepest
 
 
 def _read_config(path: Path) -> str:

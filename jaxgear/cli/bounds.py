@@ -29,54 +29,22 @@ import warnings
 import numpy as np
 
 from jaxgear.models import Model
+from jaxgear.models.base import MAX_STEPS_PER_PERIOD
 from jaxgear.params import ParameterError
 from jaxgear.placement.memory import check_work
 
 __all__ = ["MAX_STEPS_PER_PERIOD", "MAX_MEMBERS", "check_speeds", "check_axes", "band_steps", "check_sensitivity",
            "check_optimise", "check_continuation"]
 
-# 1e8 steps of a forcing period: at the models' 1-2 us steps, a period of minutes (a speed of
-# hundredths of a rpm), where a mesh-frequency study has lost its meaning
-MAX_STEPS_PER_PERIOD = 10**8
 MAX_MEMBERS = 4096  # an ensemble slope's standard error falls as 1/sqrt(members): 4096 gives 1.6 % of one member's
 
 
-def _steps_per_period(m: Model, speeds: np.ndarray) -> np.ndarray:
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # an overflowing count is refused below, by the option that made it
-        return np.asarray(m.default_steps({m.speed_axis: speeds}), dtype=float)
-
-
 def check_speeds(m: Model, speeds, option: str = "--rpm") -> None:
-    """Refuse, by `option` and its value, a speed whose forcing period would take more than MAX_STEPS_PER_PERIOD steps."""
+    """Refuse, by `option` and its value, a speed whose forcing period would take more than MAX_STEPS_PER_PERIOD steps
+    (the model's own rule, `Model.check_steps`, said in the option's words)."""
     if m.speed_axis is None or speeds is None:
         return
-    speeds = np.atleast_1d(np.asarray(m.check_speeds(speeds), dtype=float))  # the model's own refusals first
-    n = _steps_per_period(m, speeds)
-    bad = ~((n >= 1) & (n <= MAX_STEPS_PER_PERIOD))
-    if not bad.any():
-        return
-    unit = m.operating_units.get(m.speed_axis, "")
-    value = float(speeds[np.argmax(bad)])
-    lowest = _lowest_speed(m, speeds[~bad])
-    at_least = f"; give speeds of at least {lowest:.3g} {unit}" if lowest is not None else "; give a higher speed"
-    raise ParameterError(f"{option} {value:g} is not allowed: at {value:g} {unit} one forcing period would take more "
-                         f"than {MAX_STEPS_PER_PERIOD:.0e} steps{at_least}")
-
-
-def _lowest_speed(m: Model, sound: np.ndarray) -> float | None:
-    """The speed below which a period takes more than MAX_STEPS_PER_PERIOD steps (steps per period ~ 1/speed),
-    from a speed whose count is sound: one of those given, else the model's default speed."""
-    import dataclasses
-
-    field = next((f for f in dataclasses.fields(m) if f.name == m.speed_axis), None)
-    default = field.default if field is not None and isinstance(field.default, (int, float)) else None
-    refs = [float(v) for v in sound] + ([float(default)] if default is not None else [])
-    for ref in refs:
-        n = float(_steps_per_period(m, np.array([ref]))[0])
-        if 1 <= n <= MAX_STEPS_PER_PERIOD:
-            return ref * n / MAX_STEPS_PER_PERIOD
-    return None
+    m.check_speeds(speeds, option)
 
 
 def check_axes(m: Model, param: str | None, speeds_given: bool, values_option: str = "--values") -> None:

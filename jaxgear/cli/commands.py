@@ -25,7 +25,7 @@ from jaxgear.cli.options import (MAX_AXIS_POINTS, ConfigOpt, GearOpt, ModelOpt, 
                                  SetOpt, StepsOpt, StrictOpt, TransientOpt, ValuesOpt, check_image, load_model,
                                  load_params, parse_axis)
 from jaxgear import progress as reporting
-from jaxgear.cli.contract import first_line, user_error
+from jaxgear.models.contract import first_line, user_error
 from jaxgear.cli.bounds import check_axes, check_continuation, check_optimise, check_sensitivity, check_speeds
 from jaxgear.io.files import OutputError, check_outputs, lock, release_all, write_atomic, written
 from jaxgear.io.provenance import set_command_line, version

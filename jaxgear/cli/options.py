@@ -9,7 +9,7 @@ import numpy as np
 import typer
 
 from jaxgear.cli.bounds import check_speeds
-from jaxgear.cli.contract import check_class, check_contract, user_error
+from jaxgear.models.contract import check_class, check_contract, user_error
 from jaxgear.models import Model, as_model, get_model
 from jaxgear.params import ParameterError, ParameterSet
 
@@ -42,67 +42,11 @@ def model_class(model: str | type[Model]) -> type[Model]:
     return cls
 
 
-MAX_CONFIG_DEPTH = 8  # brackets and braces nested in a parameter file: a name = [list of numbers] needs 2
-
-
-def config_depth(text: str) -> int:
-    """The deepest nesting of [ ] and { } in TOML text, strings and comments skipped: counted without parsing,
-    so that a file nested without limit is refused before Python's recursive parser meets it."""
-    depth = deepest = i = 0
-    n = len(text)
-    while i < n:
-        c = text[i]
-        if c == "#":
-            i = text.find("\n", i)
-            i = n if i < 0 else i
-        elif text.startswith('"""', i) or text.startswith("'''", i):
-            quote, i = text[i], i + 3
-            while i < n and not text.startswith(quote * 3, i):
-                i += 2 if quote == '"' and text[i] == "\\" else 1  # a basic string's escapes; a literal has none
-            i += 3
-            while i < n and text[i] == quote:  # up to two quotes of the string's own before its end
-                i += 1
-            i -= 1
-        elif c == '"':
-            i += 1
-            while i < n and text[i] not in '"\n':
-                i += 2 if text[i] == "\\" else 1
-        elif c == "'":
-            end = text.find("'", i + 1)
-            i = n if end < 0 else end
-        elif c in "[{":
-            depth += 1
-            deepest = max(deepest, depth)
-        elif c in "]}":
-            depth -= 1
-        i += 1
-    return deepest
-
-
-def _check_config(config: Path) -> None:
-    """A parameter file nested deeper than any parameter set is refused in one line (its size: `from_toml`)."""
-    from jaxgear.params import MAX_CONFIG_BYTES
-
-    if not Path(config).is_file():
-        return  # a folder, a pipe, a device or nothing: `from_toml` refuses it without reading
-    try:
-        with open(config, "rb") as handle:
-            raw = handle.read(MAX_CONFIG_BYTES + 1)
-    except OSError:
-        return  # `from_toml` says what is wrong with the file
-    if len(raw) <= MAX_CONFIG_BYTES:
-        depth = config_depth(raw.decode("utf-8", errors="replace"))
-        if depth > MAX_CONFIG_DEPTH:
-            raise ParameterError(f"--config {config}: brackets nested {depth} deep, more than the {MAX_CONFIG_DEPTH} any "
-                                 "parameter file needs: a parameter file is a list of name = value")
-
-
 def load_params(model: str | type[Model], config: Optional[Path], sets: list[str]) -> ParameterSet:
     """The model's parameters: its defaults, then the TOML file `config`, then the `--set name=value` overrides."""
     cls = model_class(model)
     base = as_model(None, model=cls).params
     if config is not None:
-        _check_config(config)
         base = type(base).from_toml(config)
     updates = parse_sets(sets)
     return type(base).from_dict(updates, base=base) if updates else base

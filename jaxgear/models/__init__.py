@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from jaxgear.models.base import Model
+from jaxgear.models.contract import USER_MODULE_PREFIX, check_class, check_contract
 from jaxgear.models.gear_pair import GearPair
 from jaxgear.models.twospeed import TwoSpeed
 from jaxgear.params import ParameterError, ParameterSet
@@ -33,7 +34,7 @@ def _load_external(spec: str) -> type[Model]:
             path = Path(where)
             if not path.is_file():
                 raise ParameterError(f"model file '{where}' not found")
-            name = f"jaxgear_user_model_{abs(hash(str(path.resolve())))}"
+            name = f"{USER_MODULE_PREFIX}{abs(hash(str(path.resolve())))}"
             module_spec = importlib.util.spec_from_file_location(name, path)
             module = importlib.util.module_from_spec(module_spec)
             sys.modules[name] = module
@@ -93,6 +94,8 @@ def as_model(obj=None, *, model: str | type[Model] | None = None, gear: int | No
         m = obj
         if model is not None and get_model(model) is not type(m):
             raise ParameterError(f"model {model!r} does not match the {type(m).__name__} given")
+        check_class(type(m))
+        check_contract(m)  # a model of one's own, at the door of every tool (a no-op for jaxgear's)
     else:
         if obj is not None and not isinstance(obj, ParameterSet):
             raise ParameterError(f"expected a jaxgear Model or parameters, got {type(obj).__name__}")

@@ -44,6 +44,7 @@ import abc
 import dataclasses
 import difflib
 import math
+import warnings
 from typing import ClassVar
 
 import equinox as eqx
@@ -55,7 +56,11 @@ from jaxtyping import Array, Float, PRNGKeyArray
 from jaxgear.integrate.running import Moments
 from jaxgear.params import ParameterError, ParameterSet, field_info
 
-__all__ = ["Model", "MEASURES", "check_distinct"]
+__all__ = ["Model", "MEASURES", "MAX_STEPS_PER_PERIOD", "check_distinct"]
+
+# 1e8 steps of a forcing period: at the models' 1-2 us steps, a period of minutes (a speed of
+# hundredths of a rpm), where a mesh-frequency study has lost its meaning
+MAX_STEPS_PER_PERIOD = 10**8
 
 # What an objective measures of an output over the record: PPV, RMS (mean included), RMS of the fluctuation.
 MEASURES = ("ppv", "rms", "rms_ac")
@@ -398,8 +403,45 @@ class Model(eqx.Module):
                                      f"(sweep values with bifurcation(param='{f.name}', values=...))")
         return self
 
-    def check_speeds(self, rpm) -> np.ndarray:
-        """Validated values of the speed axis (one value or a non-empty 1-D list), or a one-line error."""
+    def check_steps(self, points: dict | None = None, option: str | None = None) -> None:
+        """Refuse, by the value the user gave (`option`, else the axis' name), a point whose forcing period would
+        take more than MAX_STEPS_PER_PERIOD default steps: 1e-300 rpm is refused as itself, not as the step count
+        it overflows to (no warning before the one line)."""
+        axis = self.speed_axis
+        if axis is None:
+            return
+        speeds = np.atleast_1d(np.asarray(points[axis] if points and axis in points else self.value(axis), dtype=float))
+        n = self._steps_per_period(speeds)
+        bad = ~((n >= 1) & (n <= MAX_STEPS_PER_PERIOD))
+        if not bad.any():
+            return
+        unit = self.operating_units.get(axis, "")
+        value = float(speeds[np.argmax(bad)])
+        lowest = self._lowest_speed(speeds[~bad])
+        at_least = f"; give speeds of at least {lowest:.3g} {unit}" if lowest is not None else "; give a higher speed"
+        said = f"{option} {value:g}" if option else f"{axis} = {value:g}"
+        raise ParameterError(f"{said} is not allowed: at {value:g} {unit} one forcing period would take more than "
+                             f"{MAX_STEPS_PER_PERIOD:.0e} steps{at_least}")
+
+    def _steps_per_period(self, speeds: np.ndarray) -> np.ndarray:
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an overflowing count is refused by the speed that made it
+            return np.asarray(self.default_steps({self.speed_axis: speeds}), dtype=float)
+
+    def _lowest_speed(self, sound: np.ndarray) -> float | None:
+        """The speed below which a period takes more than MAX_STEPS_PER_PERIOD steps (steps per period ~ 1/speed),
+        from a speed whose count is sound: one of those given, else the model's default speed."""
+        field = next((f for f in dataclasses.fields(self) if f.name == self.speed_axis), None)
+        default = field.default if field is not None and isinstance(field.default, (int, float)) else None
+        for ref in [float(v) for v in sound] + ([float(default)] if default is not None else []):
+            n = float(self._steps_per_period(np.array([ref]))[0])
+            if 1 <= n <= MAX_STEPS_PER_PERIOD:
+                return ref * n / MAX_STEPS_PER_PERIOD
+        return None
+
+    def check_speeds(self, rpm, option: str | None = None) -> np.ndarray:
+        """Validated values of the speed axis (one value or a non-empty 1-D list), or a one-line error naming the
+        value as given (`option`, e.g. '--rpm', else the axis' name)."""
         axis = self.speed_axis
         if rpm is None:
             raise ParameterError(f"{axis} is required for the {self.name} model (one value or a list, "
@@ -412,7 +454,9 @@ class Model(eqx.Module):
             raise ParameterError(f"{axis} = {rpm!r} is not allowed: must be numbers ({self.axis_unit(axis)})") from None
         if speeds.ndim != 1 or speeds.size == 0:
             raise ParameterError(f"{axis} must be one value or a non-empty 1-D list ({self.axis_unit(axis)})")
-        return check_distinct(axis, self.check_values(axis, speeds))
+        speeds = check_distinct(axis, self.check_values(axis, speeds))
+        self.check_steps({axis: speeds}, option)
+        return speeds
 
     def axis_unit(self, name: str) -> str:
         if name in self.operating:

@@ -1,7 +1,7 @@
 """The transmission through a gear shift: three modes of the 20-DOF model joined by the synchronizer.
 
 In absolute coordinates with angle-based mesh phase (Phi_n = z_pn theta_p, Phi_0 = -z_p0
-theta_p0: the speeds change, so time-based phase would be wrong), MODEL.md Sec. 1.3:
+theta_p0: the speeds change, so time-based phase would be wrong), docs/model.md, specification S1.3:
 
     mode 0  E_from: old gear engaged (sleeve locked to its pinion);
     mode 1  S_to:   sleeve free, the new gear's pinion in slots 4-11, cone torque

@@ -1,11 +1,11 @@
-"""The 20-DOF two-speed helical-gear EV transmission with the synchronizer engaged (MODEL.md Secs. 1-3).
+"""The 20-DOF two-speed helical-gear EV transmission with the synchronizer engaged (docs/model.md, specification S1-3).
 
 State `y = [q, qdot]` (40 entries), coordinates in the order of `COORDINATES`:
 angles (rad) relative to the nominal rigid rotation `rho * Omega_p * t`,
 translations (m) of the four gear bodies on their bearings. Slots 4-11 hold
 the engaged stage's pinion p_n and wheel g_n; the idle stage is dropped.
 
-Equations (MODEL.md Sec. 2.5), with the sleeve locked to p_n (mode E_n):
+Equations (docs/model.md, specification S2.5), with the sleeve locked to p_n (mode E_n):
 
     M qddot = F_ext - K_L q - C_L qdot - sum_j F_mj G_j,      F_mj = k_j(t) f(x_mj) + c_mj xdot_mj
     x_mj    = G_j . q - e_j(t),                              j in {n, 0}
@@ -101,7 +101,7 @@ def check_gear(gear) -> int:
 
 
 FINAL_DRIVE_OFF = np.array([1.0, 0.0])  # (stage n, final drive): `ste_meshes = "gear-ratio"`
-# Mesh phase per tooth passing (rad): 2 pi, or 1 as the paper's Eq. 3 writes w = Omega z / 60 (MODEL.md Sec. 9 item 1).
+# Mesh phase per tooth passing (rad): 2 pi, or 1 as the paper's Eq. 3 writes w = Omega z / 60 (docs/model.md, specification S9 item 1).
 _MESH_CYCLE = {"angular": 2.0 * np.pi, "eq3_literal": 1.0}
 MAX_RPM = 1e6  # an input speed above this is not a gearbox's (and its mesh phase would overflow the record)
 
@@ -184,7 +184,7 @@ class TwoSpeedArrays(eqx.Module):
 
     @property
     def length_scale(self):
-        """L_k of MODEL.md Sec. 5: s (translations), s / r_k (angles), m or rad."""
+        """L_k of docs/model.md, specification S5: s (translations), s / r_k (angles), m or rad."""
         return self.backlash / self.radius
 
     def _operators(self) -> Operators:
@@ -271,7 +271,7 @@ def gear_masses(p: Params, c: dict) -> dict:
 
 
 def equivalent_mass(I_p, I_g, r_p, r_g):
-    """Mesh equivalent mass m_e = I_p I_g / (I_p r_g^2 + I_g r_p^2) (kg), Eq. 9 / MODEL.md 9.9."""
+    """Mesh equivalent mass m_e = I_p I_g / (I_p r_g^2 + I_g r_p^2) (kg), Eq. 9 / docs/model.md, specification S9.9."""
     return I_p * I_g / (I_p * r_g**2 + I_g * r_p**2)
 
 
@@ -417,7 +417,7 @@ def mesh_forces(phase, phase_rate, q, qdot, m: TwoSpeedArrays) -> MeshState:
 
 
 def mesh_state(t, q, qdot, m: TwoSpeedArrays) -> MeshState:
-    """Both meshes with time-based phase Phi_j = w_hj t (steady state, MODEL.md Sec. 2.2)."""
+    """Both meshes with time-based phase Phi_j = w_hj t (steady state, docs/model.md, specification S2.2)."""
     return mesh_forces(m.mesh_frequency * t, m.mesh_frequency, q, qdot, m)
 
 
@@ -477,7 +477,7 @@ def acceleration(y, ms: MeshState, m: TwoSpeedArrays):
 def body_accelerations(t, y, m: TwoSpeedArrays):
     """Translational accelerations (12,) in m/s^2: (x, y, z) of p_n, g_n, p0, g0 (the order of `BODIES`).
 
-    The Fig. 6 quantity of MODEL.md Sec. 6: x, y radial, z axial; input shaft = p_n,
+    The Fig. 6 quantity of docs/model.md, specification S6: x, y radial, z axial; input shaft = p_n,
     intermediate = p0 (and g_n), output = g0.
     """
     q, qdot = y[:N_DOF], y[N_DOF:]
@@ -505,7 +505,7 @@ def rigid_acceleration(m: TwoSpeedArrays):
 def static_equilibrium(m: TwoSpeedArrays):
     """State y* (40,) of static equilibrium: teeth in contact on the loaded flank, e = e_0, k = k_0, qdot = 0.
 
-    Solves K_tot q = F_ext + sum_j k_0j (sign(T_m) s + e_0) G_j (MODEL.md Sec. 3) on the
+    Solves K_tot q = F_ext + sum_j k_0j (sign(T_m) s + e_0) G_j (docs/model.md, specification S3) on the
     complement of the null space {theta_s, rho} (K_tot + c B^T B is then positive definite:
     an unrolled Cholesky), so q has no rigid component. For an
     unbalanced load the d'Alembert load -M rho psiddot of the uniformly accelerating
@@ -533,7 +533,7 @@ def remove_rigid_motion(y, m: TwoSpeedArrays):
 
 
 def energy(t, y, m: TwoSpeedArrays):
-    """Mechanical energy H = T + V_L + sum_j k_j(t) V(x_mj) - F_ext . q (J), MODEL.md Sec. 7.5-7.6.
+    """Mechanical energy H = T + V_L + sum_j k_j(t) V(x_mj) - F_ext . q (J), docs/model.md, specification S7.5-S7.6.
 
     V is the dead-zone potential (exact or smooth), so dH/dt = `power(t, y, m)`
     when the external torques are constant.
@@ -550,7 +550,7 @@ def energy(t, y, m: TwoSpeedArrays):
 
 
 def power(t, y, m: TwoSpeedArrays):
-    """dH/dt from damping and parametric excitation (W), MODEL.md Sec. 7.6:
+    """dH/dt from damping and parametric excitation (W), docs/model.md, specification S7.6:
 
     sum_j [kdot_j V_j - k_j f_j edot_j - c_mj g_j xdot_mj (xdot_mj + edot_j)] - qdot^T C_L qdot,
     with g_j the contact gate (1 unless `gate_damping`).
@@ -571,7 +571,7 @@ def power(t, y, m: TwoSpeedArrays):
 def project_tangent(v, m: TwoSpeedArrays):
     """Remove the rigid-body direction from a tangent (mass-orthogonally, in q and qdot) and slave theta_s.
 
-    MODEL.md Sec. 6: without this the neutral rigid mode adds a spurious exponent 0, and the
+    docs/model.md, specification S6: without this the neutral rigid mode adds a spurious exponent 0, and the
     slaved coordinate keeps a constant offset that pulls the estimate toward 0.
     """
     r, M = m.rho, m.mass
@@ -582,7 +582,7 @@ def project_tangent(v, m: TwoSpeedArrays):
 
 
 def scaled_tangent(v, m: TwoSpeedArrays):
-    """The dimensionless tangent of MODEL.md Sec. 5 (q_k / L_k, qdot_k / (L_k omega_c)), theta_s left out."""
+    """The dimensionless tangent of docs/model.md, specification S5 (q_k / L_k, qdot_k / (L_k omega_c)), theta_s left out."""
     keep = jnp.asarray(np.arange(N_DOF) != SLEEVE, dtype=v.dtype)
     L = m.length_scale
     return jnp.concatenate([keep * v[:N_DOF] / L, keep * v[N_DOF:] / (L * m.omega_c)])
@@ -601,7 +601,7 @@ class TwoSpeed(Model):
     `rpm` (input pinion speed, rev/min: the operating leaf `bifurcation(rpm=...)` sweeps).
     Observables X_mn = x_mn / s and X_m0 (named `Xm<gear>`, `Xm0`), with rates
     xdot / (s omega_c); extra outputs the translational accelerations of the four gear bodies
-    (`acc_<x|y|z>_<p|g|p0|g0>`, m/s^2). Defaults of MODEL.md Sec. 5: RK4 with N = max(128,
+    (`acc_<x|y|z>_<p|g|p0|g0>`, m/s^2). Defaults of docs/model.md, specification S5: RK4 with N = max(128,
     ceil(T_hn / h_max)) steps per mesh period (h_max = 2 us in 1st gear, 1 us in 2nd), a
     transient of max(0.1 s, 300 T_hn) (max(20 ms, 200 T_hn) per continuation step), a record of
     max(300, 4 z_gn) mesh periods in whole intermediate-shaft periods.
@@ -750,7 +750,7 @@ class TwoSpeed(Model):
         return scaled_tangent(v, args)
 
     def is_chaotic(self, mle, mle_per_period):
-        # MODEL.md Sec. 6: regular motion gives -4 to -60 1/s with finite-time scatter of ~10 1/s
+        # docs/model.md, specification S6: regular motion gives -4 to -60 1/s with finite-time scatter of ~10 1/s
         return (mle_per_period > 0.01) & (mle > 50.0)
 
     def objective_names(self) -> list[str]:

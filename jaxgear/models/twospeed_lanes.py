@@ -1,4 +1,4 @@
-"""The two-speed transmission in the lane-major layout of `integrate.lanes` (MODEL.md Secs. 2-3).
+"""The two-speed transmission in the lane-major layout of `integrate.lanes` (docs/model.md, specification S2-3).
 
 The engaged model's vector field (`twospeed.vector_field`) split as the lane engine wants it:
 

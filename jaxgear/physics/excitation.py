@@ -1,6 +1,6 @@
 """Parametric mesh excitation: time-varying mesh stiffness (TVMS) and static transmission error (STE).
 
-Both are Fourier series in the mesh phase Phi (rad), MODEL.md Sec. 2.2 / Eqs. 2, 4:
+Both are Fourier series in the mesh phase Phi (rad), docs/model.md, specification S2.2 / Eqs. 2, 4:
 
     k(Phi) = k0 [1 + cos(Phi + phi_k)/R_k + sum_{h>=2} (a_h cos h Phi + b_h sin h Phi)]
     e(Phi) = e0 + E cos(Phi + phi_e)   + sum_{h>=2} (c_h cos h Phi + d_h sin h Phi)

@@ -1,4 +1,4 @@
-"""Gear mesh: line of action, backlash dead zone and mesh force (MODEL.md Secs. 2.1-2.2).
+"""Gear mesh: line of action, backlash dead zone and mesh force (docs/model.md, specification S2.1-S2.2).
 
 The relative mesh displacement along the line of action is `x_m = G . q - e(t)`
 (m), with `G` a constant 20-vector; every mesh generalised force is `-F_m G`,

@@ -1,6 +1,6 @@
 """The two-way synchronizer's cone clutch: its friction torque (Eq. 1).
 
-Cone torque (MODEL.md Sec. 1.3):
+Cone torque (docs/model.md, specification S1.3):
 
     T_S = T_max tanh(slip / w_eps),   slip = thetadot_s - thetadot_p (rad/s),
     T_max = mu_D R_c max(F_axial, 0) / sin(alpha_c)   (N m),

@@ -3,7 +3,7 @@
 For each gear and input speed, the RMS over the record (after the transient, every RK4 step)
 of the translational accelerations (x, y radial; z axial) of the gear bodies: input shaft =
 the active pinion p_n, intermediate shaft = the final-drive pinion p0 (and the active wheel
-g_n), output = the final-drive wheel g0 (MODEL.md Sec. 6 and Sec. 9 item 25). The paper
+g_n), output = the final-drive wheel g0 (docs/model.md, specification S6 and Sec. 9 item 25). The paper
 measured 500-3000 rpm in 250 rpm steps; its values are not public, only the trends (largest at
 1750 rpm, dips at 750, 1500 and 2500 rpm). One compiled call per gear (`objectives.band_values`,
 mode 'moments'); the numbers are those `jaxgear simulate` reports as `rms_acc_<axis>_<body>`.

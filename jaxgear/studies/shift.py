@@ -1,4 +1,4 @@
-"""Gear-shift transients through the synchronizer (MODEL.md Sec. 1.3): 1 -> 2 and 2 -> 1.
+"""Gear-shift transients through the synchronizer (docs/model.md, specification S1.3): 1 -> 2 and 2 -> 1.
 
 The run is one fixed-step RK4 loop over the three modes of `jaxgear.models.synchronized`
 (`integrate.switched`: one vector field per step chosen by the mode, then a jump map at the

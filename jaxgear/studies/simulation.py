@@ -6,7 +6,7 @@ option runs `diffrax.diffeqsolve` (`jaxgear.integrate.sampled_solve`) in step-ti
 sample time is an exact number.
 
 Defaults come from the model (`default_steps`, `default_transient`, `default_record`); for the
-twospeed model those of MODEL.md Sec. 5 (docs/integration.md): classical RK4 with h <= 2 us
+twospeed model those of docs/model.md, specification S5 (docs/integration.md): classical RK4 with h <= 2 us
 (1st gear) / 1 us (2nd), at least 128 steps per mesh period; a transient of max(0.1 s, 300 T_hn)
 discarded; a record of max(300, 4 z_gn) mesh periods in whole intermediate-shaft periods.
 """
@@ -183,6 +183,7 @@ def simulate(model=None, *, gear: int | None = None, rpm=None, transient: int | 
     model = as_model(model, gear=gear, rpm=rpm, need_speed=True)
     integrate.get_solver(solver, adaptive=adaptive)  # a clear error for an unknown name
     samples_per_period = check_integer("samples_per_period", samples_per_period, 1)
+    model.check_steps()  # a speed of 1e-300 rpm is refused as itself, before its step count overflows
     n_steps = int(model.default_steps(multiple=samples_per_period)) if steps is None else check_integer("steps", steps, 1)
     n_transient = int(model.default_transient()) if transient is None else check_integer("transient", transient, 0)
     n_record = model.default_record() if periods is None else check_integer("periods", periods, 1)

@@ -87,6 +87,14 @@ CASES = [
      "bounds are given for backlash, which is not tuned"),
     ("opt-box-outside", lambda: jg.optimise(rpm=3000.0, parameters="tvms_ratio", bounds={"tvms_ratio": (0.5, 5.0)}),
      "tvms_ratio = array[2] - is not allowed"),
+    # issue 28, classes 5-7 in Python: the user's own value named, an ensemble step in range, units of its kind
+    ("bifurcation-tiny-speed", lambda: jg.bifurcation(rpm=[1e-300]), "rpm = 1e-300 is not allowed: at 1e-300 rev/min"),
+    ("simulate-tiny-speed", lambda: jg.simulate(rpm=1e-300), "rpm = 1e-300 is not allowed"),
+    ("lyapunov-slow-speed", lambda: jg.lyapunov(rpm=[3000.0, 1e-3]), "rpm = 0.001 is not allowed"),
+    ("opt-step", lambda: jg.optimise(rpm=3000.0, bounds={"bearing_stiffness": (1e7, 1e9)}, step=2.0), "step = 2.0"),
+    ("opt-members", lambda: jg.optimise(rpm=3000.0, bounds={"bearing_stiffness": (1e7, 1e9)}, members=1),
+     "members = 1"),
+    ("unit-of-another-kind", lambda: jg.Params.from_dict({"bearing_stiffness": "3 mm"}), "'mm' is not a unit of N/m"),
 ]
 
 
@@ -102,3 +110,46 @@ def test_arrays_of_values_still_vmap_in_python():
     p = jg.Params(bearing_stiffness=np.array([1e7, 1e8]))
     assert p.bearing_stiffness.shape == (2,)
     assert jg.Params(tvms_harmonics=[[0.02, 0.01]]).tvms_harmonics.shape == (1, 2)  # rows as nested lists
+
+
+def _own_model_class():
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "examples" / "own_model.py"
+    spec = importlib.util.spec_from_file_location("own_model_for_hostile", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module.Ueda
+
+
+def test_a_model_object_of_ones_own_is_checked_at_the_door_of_every_tool():
+    """Class 3 in Python: a Model instance that breaks the contract is refused in one line naming the method, by
+    any tool, before any work."""
+    import jax.numpy as jnp
+
+    Ueda = _own_model_class()
+
+    class WrongShape(Ueda):
+        def vector_field(self, t, y, p):
+            return jnp.zeros(3)
+
+    class NoPeriod(Ueda):
+        def period(self, p):
+            return jnp.asarray(-1.0)
+
+    for model, said in ((WrongShape(), "vector_field() returns shape (3,)"), (NoPeriod(), "period() returns")):
+        for tool in (jg.simulate, jg.bifurcation, jg.lyapunov):
+            with pytest.raises(jg.ParameterError) as err:
+                tool(model)
+            assert said in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_config_nested_without_limit_is_refused_by_from_toml_in_one_line(tmp_path):
+    deep = tmp_path / "deep.toml"
+    deep.write_text("[parameters]\nbacklash = " + "[" * 100000 + "]" * 100000 + "\n")
+    with pytest.raises(jg.ParameterError, match="brackets nested 100000 deep, more than the 8") as err:
+        jg.Params.from_toml(deep)
+    assert "\n" not in str(err.value)

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from jaxgear.cli import main
-from jaxgear.cli.options import MAX_CONFIG_DEPTH, config_depth
+from jaxgear.params import MAX_CONFIG_DEPTH, config_depth
 
 LIMIT = "the limit is 1e+11"
 

@@ -1,6 +1,7 @@
 """A model of one's own, checked at the door, and its errors reported as its own.
 
-When a command is given `--model file.py:Class` (or `module:Class`), before any work:
+When a command is given `--model file.py:Class` (or `module:Class`), or a tool of the Python API a
+`Model` instance of one's own (`as_model`), before any work:
 
 * the class defines every method `jaxgear.Model` leaves abstract (`vector_field`,
   `initial_state`, `period`, `observables`);
@@ -26,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxgear.models import MODELS, Model
+from jaxgear.models.base import Model
 from jaxgear.params import ParameterError
 
 __all__ = ["check_class", "check_contract", "first_line", "user_error", "USER_MODULE_PREFIX"]
@@ -35,6 +36,8 @@ USER_MODULE_PREFIX = "jaxgear_user_model_"  # the module name `jaxgear.models` g
 
 
 def _is_own(m: Model) -> bool:
+    from jaxgear.models import MODELS  # the registry imports this module
+
     return type(m) not in MODELS.values()
 
 
@@ -58,6 +61,8 @@ def _array(value, method: str, what: str, *, state: bool = False) -> np.ndarray:
 
 def check_class(cls: type[Model]) -> None:
     """Refuse a model class of one's own that leaves a method of the contract undefined, naming it."""
+    from jaxgear.models import MODELS
+
     if cls in MODELS.values():
         return
     missing = sorted(getattr(cls, "__abstractmethods__", ()))
