@@ -190,3 +190,26 @@ def pytest_unconfigure(config):
         shutil.rmtree(_CACHE["dir"], ignore_errors=True)
     if not os.environ.get("PYTEST_XDIST_WORKER") and not os.environ.get("JAXGEAR_TEST_CHILD"):
         shutil.rmtree(_STATS, ignore_errors=True)
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """The figures `save_figure` receives, kept open for inspection (files still written)."""
+    figures = []
+    from jaxgear import plot
+
+    save = plot.save_figure
+
+    def keep(fig, path, *args, **kwargs):
+        figures.append(fig)
+        monkeypatch.setattr(plot.plt, "close", lambda f: None)
+        try:
+            return save(fig, path, *args, **kwargs)
+        finally:
+            monkeypatch.undo()
+            monkeypatch.setattr(plot, "save_figure", keep)
+
+    monkeypatch.setattr(plot, "save_figure", keep)
+    yield figures
+    for fig in figures:
+        plot.plt.close(fig)

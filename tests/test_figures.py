@@ -58,27 +58,6 @@ def bifurcation_over_param(n=7) -> xr.Dataset:
                                  param_bearing_stiffness=3.5e7, param_bearing_stiffness_units="N/m"))
 
 
-@pytest.fixture
-def drawn(monkeypatch):
-    """The figures `save_figure` receives, kept open for inspection (files still written)."""
-    figures = []
-    save = plot.save_figure
-
-    def keep(fig, path, *args, **kwargs):
-        figures.append(fig)
-        monkeypatch.setattr(plot.plt, "close", lambda f: None)
-        try:
-            return save(fig, path, *args, **kwargs)
-        finally:
-            monkeypatch.undo()
-            monkeypatch.setattr(plot, "save_figure", keep)
-
-    monkeypatch.setattr(plot, "save_figure", keep)
-    yield figures
-    for fig in figures:
-        plot.plt.close(fig)
-
-
 def _labels(fig):
     out = []
     for ax in fig.axes:

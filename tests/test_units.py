@@ -39,27 +39,6 @@ def pair_log():
     return jg.bifurcation(GearPair(PAIR), param="frequency", values=np.geomspace(0.6, 1.4, 7), lyapunov=True)
 
 
-@pytest.fixture
-def drawn(monkeypatch):
-    """The figures `save_figure` receives, kept open for inspection (files still written)."""
-    figures = []
-    save = plot.save_figure
-
-    def keep(fig, path, *args, **kwargs):
-        figures.append(fig)
-        monkeypatch.setattr(plot.plt, "close", lambda f: None)
-        try:
-            return save(fig, path, *args, **kwargs)
-        finally:
-            monkeypatch.undo()
-            monkeypatch.setattr(plot, "save_figure", keep)
-
-    monkeypatch.setattr(plot, "save_figure", keep)
-    yield figures
-    for fig in figures:
-        plot.plt.close(fig)
-
-
 def _labels(fig):
     """Every axis label of a figure, its secondary axes and colour bars included, one line each."""
     out = []
