@@ -729,6 +729,10 @@ def optimisation_figure(res, path: str | Path, *, grid=None) -> Path:
     x = np.array([h["values"][name] for h in res.history])
     J = np.array([h["objective"] for h in res.history])
     a1.plot(x, J, "o", ms=5, mfc="none", label=f"L-BFGS-B ({res.evaluations} evaluations)")
+    chaotic = np.array([bool(h.get("chaotic")) for h in res.history])
+    if chaotic.any():  # a design with a chaotic point: J is a statistic there, its slope the ensemble's
+        a1.plot(x[chaotic], J[chaotic], "x", ms=7, color=COLOURS[3],
+                label=f"chaotic at a speed ({int(chaotic.sum())}; ensemble slope)")
     a1.plot([res.final["values"][name]], [res.final["objective"]], "*", ms=14, color=COLOURS[2], label="optimum")
     a1.plot([res.initial["values"][name]], [res.initial["objective"]], "s", ms=7, color="k", label="initial")
     lo, hi = res.bounds[name]

@@ -263,8 +263,9 @@ def test_optimise_in_chaos_never_follows_a_meaningless_gradient(tmp_path, capsys
     out = tmp_path / "opt.json"
     code = main(["optimise", "--gear", "2", "--rpm", "6000:10000:3", "--bounds", "1e7:1e9", "--objective", "rms_Xm2",
                  "--starts", "3", "--max-evaluations", "6", "--members", "3", "--transient-periods", "60",
-                 "--periods", "34", "--out", str(out)])
+                 "--periods", "34", "--out", str(out), "--plot", str(tmp_path / "opt.png")])
     printed = capsys.readouterr()
+    assert (tmp_path / "opt.png").exists()
     data = json.loads(out.read_text())
     history = data["history"]
     assert [h["phase"] for h in history[:3]] == ["scout"] * 3 and len(history) == data["evaluations"] <= 6

@@ -220,9 +220,9 @@ def simulate(
     typer.echo(f"{m.label()}{freq}, {sim.steps_per_period} steps/period, status {ds.attrs['status']}")
     for name in m.observables:
         text, scale, unit = m.observable_meaning(name)
-        typer.echo(f"  {name} = {text}: PPV {_physical(float(ds['ppv_' + name]), scale, unit, '.10g')}  "
+        typer.echo(f"  {name}: PPV {_physical(float(ds['ppv_' + name]), scale, unit, '.10g')}  "
                    f"RMS {_physical(float(ds['rms_' + name]), scale, unit, '.10g')}  "
-                   f"min {float(ds[name].min()):.4f}  max {float(ds[name].max()):.4f}")
+                   f"min {float(ds[name].min()):.4f}  max {float(ds[name].max()):.4f}  [{name} = {text}]")
     if m.extra_outputs:
         units = dict(zip(m.outputs, m.output_units))
         typer.echo("  RMS of " + "; ".join(f"{e} {float(ds['rms_' + e]):.6g} {units[e]}".rstrip()
