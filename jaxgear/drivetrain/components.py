@@ -1,0 +1,205 @@
+"""The components a drivetrain is described by: bodies, couplings, supports, meshes, and what is engaged.
+
+A gearbox is data (as ROSS's rotors are lists of elements): every component has a name, the
+names of what it joins, and numbers in SI units. The numbers are JAX leaves (differentiable,
+vmappable); names, axes and signs are static. `jaxgear.drivetrain.assembly` turns a
+`Drivetrain` into the matrices of
+
+    M qddot + C_L qdot + K_L q + sum_j F_mj G_j = F_ext,     x_mj = G_j . q - e_j(t),
+
+with one rotation per body (rad, in one common positive sense about parallel shaft axes) and
+the translations each body declares (m), in the order of its `axes`.
+
+* `Body`: rotational inertia I (kg m^2) and, with `axes` a subset of "xyz", a mass m (kg) that
+  moves on its supports in those directions.
+* `Coupling`: a torsional spring-damper between two bodies' rotations (shafts, the tyre):
+  torque K (theta_a - theta_b) + C (thetadot_a - thetadot_b), -T on a, +T on b (N m/rad, N m s/rad).
+  Couplings between the same bodies add (springs in parallel).
+* `Support`: a bearing of one body to the ground: 3 x 3 stiffness and damping over (x, y, z)
+  (N/m, N s/m); given as one number (isotropic), three (per axis) or nine (a full matrix).
+* `Mesh`: two gear bodies in contact along a line of action (spur for helix angle 0). With base
+  radii r_p, r_g, normal pressure angle phi, helix angle beta, `side` s = +-1 (which flank of the
+  line of action the drive side is, in the common positive sense) and `hand` h = +-1:
+
+      n = (sin(phi) cos(beta), s cos(phi) cos(beta), h sin(beta)),
+      x_m = n . (u_p - u_g) + s (r_p theta_p + r_g theta_g) cos(beta) - e(t),
+
+  the rule of docs/model.md (specification S2.1): the mesh force F enters as Q = -F G with
+  G = dx_m/dq, which is Newton's third law at the contact (-F n on the pinion, +F n on the
+  gear) and conserves energy. The paper's gear-ratio stages are s = +1, its final drive s = -1,
+  both h = +1.
+* `Lock`: an engagement joins two bodies' rotations (a synchronizer's sleeve locked to its
+  pinion): they become one rotation with the summed inertia.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from jaxgear.params import ParameterError
+
+__all__ = ["Body", "Coupling", "Support", "Mesh", "Lock", "Engagement", "Drivetrain", "AXES"]
+
+AXES = "xyz"
+
+
+def _leaf(value, shape=()):
+    return jnp.broadcast_to(jnp.asarray(value, dtype=jnp.float64), shape)
+
+
+def _matrix(value) -> jnp.ndarray:
+    """One number (isotropic), three (per axis) or nine / 3 x 3 (a full matrix) as a 3 x 3 matrix."""
+    a = jnp.asarray(value, dtype=jnp.float64)
+    if a.size == 1:
+        return a.reshape(()) * jnp.eye(3)
+    if a.size == 3:
+        return jnp.diag(a.reshape(3))
+    return a.reshape(3, 3)
+
+
+class Body(eqx.Module):
+    """A rigid body: one rotation, and translations in `axes` (a subset of "xyz") when it carries a `mass`."""
+
+    name: str = eqx.field(static=True)
+    inertia: jnp.ndarray  # kg m^2
+    mass: jnp.ndarray  # kg (0 and unused without axes)
+    axes: str = eqx.field(static=True)
+
+    def __init__(self, name: str, inertia, mass=0.0, axes: str = ""):
+        self.name = name
+        self.inertia = _leaf(inertia)
+        self.mass = _leaf(mass)
+        self.axes = "".join(a for a in AXES if a in axes)
+
+
+class Coupling(eqx.Module):
+    """A torsional spring-damper from body `a` to body `b`."""
+
+    name: str = eqx.field(static=True)
+    a: str = eqx.field(static=True)
+    b: str = eqx.field(static=True)
+    stiffness: jnp.ndarray  # N m/rad
+    damping: jnp.ndarray  # N m s/rad
+
+    def __init__(self, name: str, a: str, b: str, stiffness, damping=0.0):
+        self.name, self.a, self.b = name, a, b
+        self.stiffness = _leaf(stiffness)
+        self.damping = _leaf(damping)
+
+
+class Support(eqx.Module):
+    """A bearing of `body` to the ground: 3 x 3 stiffness and damping over (x, y, z)."""
+
+    name: str = eqx.field(static=True)
+    body: str = eqx.field(static=True)
+    stiffness: jnp.ndarray  # N/m, (3, 3)
+    damping: jnp.ndarray  # N s/m, (3, 3)
+
+    def __init__(self, name: str, body: str, stiffness, damping=0.0):
+        self.name, self.body = name, body
+        self.stiffness = _matrix(stiffness)
+        self.damping = _matrix(damping)
+
+
+class Mesh(eqx.Module):
+    """Two gear bodies in contact: geometry, mean stiffness, damping ratio and the tooth counts."""
+
+    name: str = eqx.field(static=True)
+    pinion: str = eqx.field(static=True)
+    gear: str = eqx.field(static=True)
+    pinion_teeth: int = eqx.field(static=True)
+    gear_teeth: int = eqx.field(static=True)
+    side: int = eqx.field(static=True)  # +1 or -1
+    hand: int = eqx.field(static=True)  # +1 or -1
+    pinion_radius: jnp.ndarray  # base radius, m
+    gear_radius: jnp.ndarray  # m
+    pressure_angle: jnp.ndarray  # normal pressure angle, rad
+    helix_angle: jnp.ndarray  # rad (0: spur)
+    stiffness: jnp.ndarray  # mean mesh stiffness k_0, N/m
+    damping_ratio: jnp.ndarray  # zeta: c_m = 2 zeta sqrt(k_0 m_e)
+
+    def __init__(self, name: str, pinion: str, gear: str, *, pinion_teeth: int, gear_teeth: int, pinion_radius,
+                 gear_radius, pressure_angle, helix_angle=0.0, stiffness, damping_ratio=0.0, side: int = 1,
+                 hand: int = 1):
+        self.name, self.pinion, self.gear = name, pinion, gear
+        self.pinion_teeth, self.gear_teeth = int(pinion_teeth), int(gear_teeth)
+        self.side, self.hand = int(side), int(hand)
+        self.pinion_radius = _leaf(pinion_radius)
+        self.gear_radius = _leaf(gear_radius)
+        self.pressure_angle = _leaf(pressure_angle)
+        self.helix_angle = _leaf(helix_angle)
+        self.stiffness = _leaf(stiffness)
+        self.damping_ratio = _leaf(damping_ratio)
+
+    def line_of_action(self) -> jnp.ndarray:
+        """n = (sin phi cos beta, side cos phi cos beta, hand sin beta), a unit vector."""
+        cb = jnp.cos(self.helix_angle)
+        return jnp.stack([jnp.sin(self.pressure_angle) * cb, self.side * jnp.cos(self.pressure_angle) * cb,
+                          self.hand * jnp.sin(self.helix_angle)])
+
+
+class Lock(eqx.Module):
+    """Body `b`'s rotation locked to body `a`'s (an engaged synchronizer or dog clutch)."""
+
+    a: str = eqx.field(static=True)
+    b: str = eqx.field(static=True)
+
+
+class Engagement(eqx.Module):
+    """What a shift position engages: bodies locked together, and the idle bodies left out of the model.
+
+    An idle body (the free-wheeling pair of a stage that carries no torque) is dropped with every
+    coupling, support and mesh that touches it, as the paper drops its idle stage.
+    """
+
+    name: str = eqx.field(static=True)
+    locks: tuple[Lock, ...] = eqx.field(static=True)
+    idle: tuple[str, ...] = eqx.field(static=True)
+
+
+class Drivetrain(eqx.Module):
+    """A drivetrain as data: its components, the body the motor drives and the body the load brakes.
+
+    `locks` are in force in this model; `engagements` are the positions `engage(name)` can take.
+    """
+
+    name: str = eqx.field(static=True)
+    bodies: tuple[Body, ...]
+    couplings: tuple[Coupling, ...]
+    supports: tuple[Support, ...]
+    meshes: tuple[Mesh, ...]
+    locks: tuple[Lock, ...] = eqx.field(static=True)
+    engagements: tuple[Engagement, ...] = eqx.field(static=True)
+    motor: str = eqx.field(static=True)
+    load: str = eqx.field(static=True)
+
+    def __init__(self, name: str, bodies, couplings=(), supports=(), meshes=(), locks=(), engagements=(), *,
+                 motor: str, load: str):
+        self.name = name
+        self.bodies, self.couplings = tuple(bodies), tuple(couplings)
+        self.supports, self.meshes, self.locks = tuple(supports), tuple(meshes), tuple(locks)
+        self.engagements = tuple(engagements)
+        self.motor, self.load = motor, load
+
+    def engage(self, name: str) -> "Drivetrain":
+        """The drivetrain in engagement `name`: its idle bodies dropped (with what touches them), its locks on."""
+        found = [e for e in self.engagements if e.name == name]
+        if not found:
+            known = ", ".join(e.name for e in self.engagements) or "none"
+            raise ParameterError(f"engagement {name!r} is not one of {self.name}'s ({known})")
+        e = found[0]
+        idle = set(e.idle)
+        return Drivetrain(
+            f"{self.name} ({name})", [b for b in self.bodies if b.name not in idle],
+            [c for c in self.couplings if c.a not in idle and c.b not in idle],
+            [s for s in self.supports if s.body not in idle],
+            [m for m in self.meshes if m.pinion not in idle and m.gear not in idle],
+            self.locks + e.locks, motor=self.motor, load=self.load)
+
+    def body(self, name: str) -> Body:
+        return next(b for b in self.bodies if b.name == name)
+
+    def names(self) -> list[str]:
+        return [c.name for group in (self.bodies, self.couplings, self.supports, self.meshes) for c in group]
+

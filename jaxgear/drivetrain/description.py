@@ -1,0 +1,316 @@
+"""A drivetrain described in a file: TOML tables of bodies, couplings, supports, meshes and engagements.
+
+    name = "single stage"
+    motor = "motor"            # the body the motor torque drives
+    load = "wheel"             # the body the load torque brakes
+
+    [[body]]
+    name = "pinion"
+    inertia = "2.3e-4 kg m^2"  # numbers in SI, or with a unit of their kind (jaxgear.units)
+    mass = "disc"              # kg, or "disc": 2 I / r^2 with r its base radius in its first mesh
+    axes = "xyz"               # translations on its support (any subset), "" for none
+
+    [[coupling]]
+    name = "input_shaft"
+    between = ["motor", "pinion"]
+    stiffness = 1e4            # N m/rad
+    damping = 10.0             # N m s/rad
+
+    [[support]]
+    name = "pinion_bearing"
+    body = "pinion"
+    stiffness = 3.5e7          # N/m: one number, three (per axis) or a 3 x 3 matrix
+    damping = 500.0
+
+    [[mesh]]
+    name = "stage"
+    pinion = "pinion"
+    gear = "wheel"
+    teeth = [25, 77]
+    radii = ["21.4 mm", "65.8 mm"]   # base radii
+    pressure_angle = "18.5deg"
+    helix_angle = "21.25deg"         # 0 for spur
+    side = 1                         # which flank of the line of action drives: +1 or -1
+    hand = 1
+    stiffness = 4.676e8              # mean mesh stiffness, N/m
+    damping_ratio = 0.07
+
+    [[engagement]]                   # optional: shift positions
+    name = "gear_1"
+    locks = [["pinion_1", "sleeve"]] # the second body turns with the first
+    idle = ["pinion_2", "gear_2"]    # left out in this position
+
+A mistake is one `ParameterError` line naming the component and its field: an unknown body, a
+duplicate name, a negative stiffness, a mesh between a body and itself, teeth that are not whole
+numbers, a radius ratio the teeth do not give (beyond 2 %), a body joined to nothing.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from pathlib import Path
+
+import numpy as np
+
+from jaxgear.drivetrain.components import AXES, Body, Coupling, Drivetrain, Engagement, Lock, Mesh, Support
+from jaxgear.params import ParameterError, _read_config, config_depth, MAX_CONFIG_DEPTH
+from jaxgear.units import UnitError, split_quantity, to_si
+
+__all__ = ["from_toml", "from_dict", "TABLES"]
+
+# table -> {field: (unit, kind)}; kind: 'positive', 'nonnegative', 'angle', 'name', 'names', ...
+TABLES = {
+    "body": {"name": ("", "name"), "inertia": ("kg m^2", "positive"), "mass": ("kg", "mass"), "axes": ("", "axes")},
+    "coupling": {"name": ("", "name"), "between": ("", "pair"), "stiffness": ("N m/rad", "nonnegative"),
+                 "damping": ("N m s/rad", "nonnegative")},
+    "support": {"name": ("", "name"), "body": ("", "body"), "stiffness": ("N/m", "matrix"),
+                "damping": ("N s/m", "matrix")},
+    "mesh": {"name": ("", "name"), "pinion": ("", "body"), "gear": ("", "body"), "teeth": ("", "teeth"),
+             "radii": ("m", "radii"), "pressure_angle": ("rad", "pressure"), "helix_angle": ("rad", "helix"),
+             "side": ("", "sign"), "hand": ("", "sign"), "stiffness": ("N/m", "positive"),
+             "damping_ratio": ("-", "nonnegative")},
+    "engagement": {"name": ("", "name"), "locks": ("", "pairs"), "idle": ("", "bodies")},
+}
+REQUIRED = {"body": ("name", "inertia"), "coupling": ("name", "between", "stiffness"),
+            "support": ("name", "body", "stiffness"),
+            "mesh": ("name", "pinion", "gear", "teeth", "radii", "pressure_angle", "stiffness"),
+            "engagement": ("name",)}
+RATIO_TOLERANCE = 0.02  # base radii and teeth must give one ratio within 2 % (profile shift changes it a little)
+
+
+def from_toml(path: str | Path) -> Drivetrain:
+    """A `Drivetrain` from a TOML description (the module docstring gives the format)."""
+    import tomllib
+
+    path = Path(path)
+    text = _read_config(path)
+    if config_depth(text) > MAX_CONFIG_DEPTH:
+        raise ParameterError(f"drivetrain file '{path}': brackets nested deeper than {MAX_CONFIG_DEPTH}")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ParameterError(f"drivetrain file '{path}' is not valid TOML: {err}") from None
+    return from_dict(data, default_name=path.stem)
+
+
+def _where(table: str, entry: dict, k: int) -> str:
+    name = entry.get("name")
+    return f"{table} {name!r}" if isinstance(name, str) else f"{table} #{k + 1}"
+
+
+def _number(where: str, field: str, raw, unit: str) -> float:
+    if isinstance(raw, bool) or not isinstance(raw, (int, float, str)):
+        raise ParameterError(f"{where}: {field} = {raw!r} is not a number ({unit or 'a pure number'})")
+    if isinstance(raw, str):
+        number, given = split_quantity(raw)
+        if not number:
+            raise ParameterError(f"{where}: {field} = {raw!r} is not a number ({unit or 'a pure number'})")
+        try:
+            value = to_si(number, given, unit) if given else float(number)
+        except UnitError as err:
+            raise ParameterError(f"{where}: {field} = {raw!r}: {err}") from None
+    else:
+        value = float(raw)
+    if not math.isfinite(value):
+        raise ParameterError(f"{where}: {field} = {raw!r} is not allowed: must be finite ({unit})")
+    return value
+
+
+def _checked(where: str, field: str, value: float, kind: str, unit: str) -> float:
+    ok = {"positive": value > 0, "nonnegative": value >= 0, "pressure": 0 < value < math.pi / 2,
+          "helix": 0 <= value < math.pi / 2}.get(kind, True)
+    if not ok:
+        rule = {"positive": "> 0", "nonnegative": ">= 0", "pressure": "in (0, 90) deg",
+                "helix": "in [0, 90) deg"}[kind]
+        raise ParameterError(f"{where}: {field} = {value:g} {unit} is not allowed: must be {rule}".replace("  ", " "))
+    return value
+
+
+def _entries(data: dict, table: str) -> list[dict]:
+    raw = data.get(table, [])
+    if isinstance(raw, dict):
+        raw = [raw]
+    if not isinstance(raw, list) or not all(isinstance(e, dict) for e in raw):
+        raise ParameterError(f"[[{table}]] must be an array of tables (one [[{table}]] per {table})")
+    for k, entry in enumerate(raw):
+        where = _where(table, entry, k)
+        for field in entry:
+            if field not in TABLES[table]:
+                hint = difflib.get_close_matches(field, list(TABLES[table]), n=1)
+                extra = f" (did you mean '{hint[0]}'?)" if hint else ""
+                raise ParameterError(f"{where}: unknown field '{field}'{extra}; a {table} has "
+                                     f"{', '.join(TABLES[table])}")
+        for field in REQUIRED[table]:
+            if field not in entry:
+                raise ParameterError(f"{where}: {field} is missing")
+        if not isinstance(entry["name"], str) or not entry["name"].strip():
+            raise ParameterError(f"{where}: name = {entry['name']!r} must be a non-empty string")
+    return raw
+
+
+def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
+    """A `Drivetrain` from the parsed TOML tables (as `from_toml`)."""
+    if not isinstance(data, dict):
+        raise ParameterError("a drivetrain description is a table of name, motor, load and [[body]], [[coupling]], "
+                             "[[support]], [[mesh]], [[engagement]] tables")
+    extra = sorted(set(data) - {"name", "motor", "load", *TABLES})
+    if extra:
+        hint = difflib.get_close_matches(extra[0], ["name", "motor", "load", *TABLES], n=1)
+        raise ParameterError(f"unknown table or key '{extra[0]}'" + (f" (did you mean '{hint[0]}'?)" if hint else ""))
+    tables = {t: _entries(data, t) for t in TABLES}
+    names: dict[str, str] = {}
+    for table in ("body", "coupling", "support", "mesh"):
+        for k, entry in enumerate(tables[table]):
+            if entry["name"] in names:
+                raise ParameterError(f"{table} {entry['name']!r}: the name is already a {names[entry['name']]}'s; "
+                                     "every component needs its own name")
+            names[entry["name"]] = table
+    bodies = {e["name"]: e for e in tables["body"]}
+    if not bodies:
+        raise ParameterError("the description has no [[body]]")
+
+    def body_name(where, field, raw):
+        if not isinstance(raw, str) or raw not in bodies:
+            hint = difflib.get_close_matches(str(raw), list(bodies), n=1)
+            extra = f" (did you mean '{hint[0]}'?)" if hint else ""
+            raise ParameterError(f"{where}: {field} = {raw!r} is not a body{extra}")
+        return raw
+
+    def pair(where, field, raw):
+        if not (isinstance(raw, list) and len(raw) == 2):
+            raise ParameterError(f"{where}: {field} = {raw!r} must be two body names, [a, b]")
+        a, b = (body_name(where, field, x) for x in raw)
+        if a == b:
+            raise ParameterError(f"{where}: {field} joins {a} to itself")
+        return a, b
+
+    meshes = []
+    first_radius: dict[str, float] = {}
+    for k, e in enumerate(tables["mesh"]):
+        where = _where("mesh", e, k)
+        p, g = body_name(where, "pinion", e["pinion"]), body_name(where, "gear", e["gear"])
+        if p == g:
+            raise ParameterError(f"{where}: pinion and gear are both {p}: a mesh joins two bodies")
+        teeth = e["teeth"]
+        if not (isinstance(teeth, list) and len(teeth) == 2 and all(isinstance(z, int) and not isinstance(z, bool)
+                                                                      and z >= 1 for z in teeth)):
+            raise ParameterError(f"{where}: teeth = {teeth!r} must be two whole numbers >= 1, [pinion, gear]")
+        radii = e["radii"]
+        if not (isinstance(radii, list) and len(radii) == 2):
+            raise ParameterError(f"{where}: radii = {radii!r} must be two base radii, [pinion, gear] (m)")
+        r_p, r_g = (_checked(where, "radii", _number(where, "radii", r, "m"), "positive", "m") for r in radii)
+        if abs((r_g / r_p) / (teeth[1] / teeth[0]) - 1.0) > RATIO_TOLERANCE:
+            raise ParameterError(f"{where}: the radii give a ratio {r_g / r_p:.4g} that the teeth {teeth[1]}/{teeth[0]} = "
+                                 f"{teeth[1] / teeth[0]:.4g} do not (beyond {RATIO_TOLERANCE:.0%})")
+        signs = {}
+        for field in ("side", "hand"):
+            v = e.get(field, 1)
+            if v not in (1, -1) or isinstance(v, bool):
+                raise ParameterError(f"{where}: {field} = {v!r} is not allowed: must be 1 or -1")
+            signs[field] = int(v)
+        values = {f: _checked(where, f, _number(where, f, e.get(f, 0.0), TABLES["mesh"][f][0]), TABLES["mesh"][f][1],
+                              TABLES["mesh"][f][0])
+                  for f in ("pressure_angle", "helix_angle", "stiffness", "damping_ratio")}
+        meshes.append(Mesh(e["name"], p, g, pinion_teeth=teeth[0], gear_teeth=teeth[1], pinion_radius=r_p,
+                           gear_radius=r_g, **values, **signs))
+        first_radius.setdefault(p, r_p)
+        first_radius.setdefault(g, r_g)
+
+    built = []
+    for k, e in enumerate(tables["body"]):
+        where = _where("body", e, k)
+        inertia = _checked(where, "inertia", _number(where, "inertia", e["inertia"], "kg m^2"), "positive", "kg m^2")
+        axes = e.get("axes", "")
+        if not isinstance(axes, str) or any(a not in AXES for a in axes) or len(set(axes)) != len(axes):
+            raise ParameterError(f"{where}: axes = {axes!r} is not allowed: a subset of \"xyz\", each once")
+        mass = e.get("mass", 0.0)
+        if mass == "disc":
+            if e["name"] not in first_radius:
+                raise ParameterError(f"{where}: mass = \"disc\" needs the body's base radius, from a mesh; it has none")
+            mass = 2.0 * inertia / first_radius[e["name"]] ** 2
+        else:
+            mass = _checked(where, "mass", _number(where, "mass", mass, "kg"), "nonnegative", "kg")
+        if axes and mass <= 0:
+            raise ParameterError(f"{where}: axes = {axes!r} with mass = {mass:g} kg: a body that translates needs a "
+                                 "mass > 0 (or no axes)")
+        built.append(Body(e["name"], inertia, mass, axes))
+
+    couplings = []
+    for k, e in enumerate(tables["coupling"]):
+        where = _where("coupling", e, k)
+        a, b = pair(where, "between", e["between"])
+        k_, c_ = (_checked(where, f, _number(where, f, e.get(f, 0.0), TABLES["coupling"][f][0]), "nonnegative",
+                           TABLES["coupling"][f][0]) for f in ("stiffness", "damping"))
+        couplings.append(Coupling(e["name"], a, b, k_, c_))
+
+    supports = []
+    for k, e in enumerate(tables["support"]):
+        where = _where("support", e, k)
+        b = body_name(where, "body", e["body"])
+        if not bodies[b].get("axes"):
+            raise ParameterError(f"{where}: body {b} has no translations (axes) for a support to hold")
+        mats = {}
+        for f in ("stiffness", "damping"):
+            raw = e.get(f, 0.0)
+            flat = np.asarray(raw, dtype=object).reshape(-1) if isinstance(raw, list) else [raw]
+            vals = np.array([_number(where, f, x, TABLES["support"][f][0]) for x in flat])
+            own = bodies[b]["axes"]
+            if vals.size == len(own) and vals.size not in (1, 3):  # one per axis of the body's own
+                per_axis = np.zeros(3)
+                per_axis[[AXES.index(a) for a in own]] = vals
+                vals = per_axis
+            if vals.size not in (1, 3, 9):
+                raise ParameterError(f"{where}: {f} has {vals.size} numbers: give 1 (isotropic), one per axis of "
+                                     f"{b} ({own}), 3 (x, y, z) or 9 (a 3 x 3 matrix)")
+            full = np.diag(np.broadcast_to(vals, 3)) if vals.size in (1, 3) else vals.reshape(3, 3)
+            if not np.allclose(full, full.T, rtol=1e-12, atol=0):
+                raise ParameterError(f"{where}: {f} is not a symmetric matrix")
+            if np.linalg.eigvalsh(full).min() < -1e-12 * max(1.0, np.abs(full).max()):
+                raise ParameterError(f"{where}: {f} has a negative direction: it must be positive semi-definite")
+            mats[f] = full
+        supports.append(Support(e["name"], b, mats["stiffness"], mats["damping"]))
+
+    engagements = []
+    for k, e in enumerate(tables["engagement"]):
+        where = _where("engagement", e, k)
+        locks = e.get("locks", [])
+        if not isinstance(locks, list):
+            raise ParameterError(f"{where}: locks = {locks!r} must be a list of [a, b] pairs")
+        idle = e.get("idle", [])
+        if not isinstance(idle, list):
+            raise ParameterError(f"{where}: idle = {idle!r} must be a list of body names")
+        engagements.append(Engagement(e["name"], tuple(Lock(*pair(where, "locks", x)) for x in locks),
+                                      tuple(body_name(where, "idle", x) for x in idle)))
+
+    motor = body_name("the description", "motor", data.get("motor"))
+    load = body_name("the description", "load", data.get("load"))
+    name = data.get("name", default_name)
+    dt = Drivetrain(str(name), built, couplings, supports, meshes, engagements=engagements, motor=motor, load=load)
+    _check_connected(dt)
+    return dt
+
+
+def _check_connected(dt: Drivetrain) -> None:
+    """Every body reached from the motor through couplings, meshes or locks (of any engagement)."""
+    links: dict[str, set] = {b.name: set() for b in dt.bodies}
+    for c in dt.couplings:
+        links[c.a].add(c.b)
+        links[c.b].add(c.a)
+    for m in dt.meshes:
+        links[m.pinion].add(m.gear)
+        links[m.gear].add(m.pinion)
+    for e in dt.engagements:
+        for lock in e.locks:
+            links[lock.a].add(lock.b)
+            links[lock.b].add(lock.a)
+    seen, todo = {dt.motor}, [dt.motor]
+    while todo:
+        for nb in links[todo.pop()]:
+            if nb not in seen:
+                seen.add(nb)
+                todo.append(nb)
+    alone = [b.name for b in dt.bodies if b.name not in seen]
+    if alone:
+        raise ParameterError(f"body {alone[0]!r} is connected to nothing the motor drives: join it by a coupling, "
+                             "a mesh or a lock")
