@@ -162,3 +162,39 @@ def test_a_support_matrix_is_per_axis_or_full_and_lands_on_the_bodys_axes():
     full = from_dict(_with("support", 0, stiffness=[[1e8, 3e7, 0], [3e7, 2e8, 0], [0, 0, 5e7]]))
     K2 = np.asarray(A.linear_matrices(full)[0])
     assert K2[x, y] == K2[y, x] == 3e7  # z is not an axis of the pinion: its 5e7 has nowhere to go
+
+
+@pytest.mark.parametrize("gear", [1, 2])
+def test_the_described_transmission_has_the_hand_written_vector_field_and_equilibrium(gear):
+    """At random states (deflections of a few backlashes, rates of a few m/s), both gears, at two instants."""
+    import jax
+
+    from jaxgear.drivetrain import dynamics
+
+    dt, lay, ours, theirs = _paired(gear)
+    p = Params()
+    a_t = T.assemble(p, gear, 4246.0)
+    a_d = dynamics.assemble(dt, 4246.0, p.motor_torque)
+    n_t, n_d = T.N_DOF, lay.n
+    pinion = lay.coordinates.index(f"pinion_{gear}.theta")
+    rng = np.random.default_rng(gear)
+    for k in range(4):
+        q = rng.normal(size=n_d) * np.where(["theta" in c for c in lay.coordinates], 2e-3, 1e-4)
+        v = rng.normal(size=n_d) * 3.0
+        y_d = np.concatenate([q, v])
+        y_t = np.zeros(2 * n_t)
+        for half in (0, 1):
+            y_t[half * n_t + theirs] = y_d[half * n_d + ours]
+            y_t[half * n_t + T.SLEEVE] = y_d[half * n_d + pinion]
+        t = 1.234e-3 * k
+        f_t = np.asarray(jax.jit(T.vector_field)(t, y_t, a_t))
+        f_d = np.asarray(jax.jit(dynamics.vector_field)(t, y_d, a_d))
+        for half in (0, 1):
+            got, want = f_d[half * n_d + ours], f_t[half * n_t + theirs]
+            assert np.abs(got - want).max() <= 1e-13 * np.abs(want).max()
+    y_t = np.asarray(T.static_equilibrium(a_t))
+    y_d = np.asarray(dynamics.static_equilibrium(a_d))
+    np.testing.assert_allclose(y_d[:n_d][ours], y_t[:n_t][theirs], rtol=1e-10, atol=1e-12 * np.abs(y_t).max())
+    x_t = np.asarray(a_t.G) @ y_t[:n_t]
+    x_d = np.asarray(a_d.G) @ y_d[:n_d]
+    np.testing.assert_allclose(x_d, x_t, rtol=1e-12)  # the static mesh deflections, m

@@ -118,10 +118,19 @@ class Mesh(eqx.Module):
     helix_angle: jnp.ndarray  # rad (0: spur)
     stiffness: jnp.ndarray  # mean mesh stiffness k_0, N/m
     damping_ratio: jnp.ndarray  # zeta: c_m = 2 zeta sqrt(k_0 m_e)
+    backlash: jnp.ndarray  # half backlash s, m
+    tvms_ratio: jnp.ndarray  # R = k_0 / A of the fundamental (inf: constant stiffness)
+    tvms_phase: jnp.ndarray  # rad
+    tvms_harmonics: jnp.ndarray  # (H, 2): (a_h, b_h) relative to k_0, h = 2, 3, ...
+    ste_mean: jnp.ndarray  # e_0, m
+    ste_amplitude: jnp.ndarray  # E, m
+    ste_phase: jnp.ndarray  # rad
+    ste_harmonics: jnp.ndarray  # (H, 2), m
 
     def __init__(self, name: str, pinion: str, gear: str, *, pinion_teeth: int, gear_teeth: int, pinion_radius,
                  gear_radius, pressure_angle, helix_angle=0.0, stiffness, damping_ratio=0.0, side: int = 1,
-                 hand: int = 1):
+                 hand: int = 1, backlash=40e-6, tvms_ratio=float("inf"), tvms_phase=0.0, tvms_harmonics=(),
+                 ste_mean=0.0, ste_amplitude=0.0, ste_phase=0.0, ste_harmonics=()):
         self.name, self.pinion, self.gear = name, pinion, gear
         self.pinion_teeth, self.gear_teeth = int(pinion_teeth), int(gear_teeth)
         self.side, self.hand = int(side), int(hand)
@@ -131,6 +140,11 @@ class Mesh(eqx.Module):
         self.helix_angle = _leaf(helix_angle)
         self.stiffness = _leaf(stiffness)
         self.damping_ratio = _leaf(damping_ratio)
+        self.backlash = _leaf(backlash)
+        self.tvms_ratio, self.tvms_phase = _leaf(tvms_ratio), _leaf(tvms_phase)
+        self.tvms_harmonics = jnp.asarray(tvms_harmonics, dtype=jnp.float64).reshape(-1, 2)
+        self.ste_mean, self.ste_amplitude, self.ste_phase = _leaf(ste_mean), _leaf(ste_amplitude), _leaf(ste_phase)
+        self.ste_harmonics = jnp.asarray(ste_harmonics, dtype=jnp.float64).reshape(-1, 2)
 
     def line_of_action(self) -> jnp.ndarray:
         """n = (sin phi cos beta, side cos phi cos beta, hand sin beta), a unit vector."""

@@ -69,7 +69,10 @@ TABLES = {
     "mesh": {"name": ("", "name"), "pinion": ("", "body"), "gear": ("", "body"), "teeth": ("", "teeth"),
              "radii": ("m", "radii"), "pressure_angle": ("rad", "pressure"), "helix_angle": ("rad", "helix"),
              "side": ("", "sign"), "hand": ("", "sign"), "stiffness": ("N/m", "positive"),
-             "damping_ratio": ("-", "nonnegative")},
+             "damping_ratio": ("-", "nonnegative"), "backlash": ("m", "positive"), "tvms_ratio": ("-", "ratio"),
+             "tvms_phase": ("rad", "finite"), "tvms_harmonics": ("-", "harmonics"), "ste_mean": ("m", "finite"),
+             "ste_amplitude": ("m", "nonnegative"), "ste_phase": ("rad", "finite"),
+             "ste_harmonics": ("m", "harmonics")},
     "engagement": {"name": ("", "name"), "locks": ("", "pairs"), "idle": ("", "bodies")},
 }
 REQUIRED = {"body": ("name", "inertia"), "coupling": ("name", "between", "stiffness"),
@@ -99,7 +102,14 @@ def _where(table: str, entry: dict, k: int) -> str:
     return f"{table} {name!r}" if isinstance(name, str) else f"{table} #{k + 1}"
 
 
-def _number(where: str, field: str, raw, unit: str) -> float:
+def _harmonics(where: str, field: str, raw, unit: str) -> np.ndarray:
+    """Rows (a_h, b_h), h = 2, 3, ...: [] for none."""
+    if not isinstance(raw, list) or not all(isinstance(r, list) and len(r) == 2 for r in raw):
+        raise ParameterError(f"{where}: {field} = {raw!r} must be rows [a_h, b_h] for h = 2, 3, ... ([] for none)")
+    return np.array([[_number(where, field, x, unit) for x in row] for row in raw]).reshape(-1, 2)
+
+
+def _number(where: str, field: str, raw, unit: str, allow_inf: bool = False) -> float:
     if isinstance(raw, bool) or not isinstance(raw, (int, float, str)):
         raise ParameterError(f"{where}: {field} = {raw!r} is not a number ({unit or 'a pure number'})")
     if isinstance(raw, str):
@@ -112,17 +122,17 @@ def _number(where: str, field: str, raw, unit: str) -> float:
             raise ParameterError(f"{where}: {field} = {raw!r}: {err}") from None
     else:
         value = float(raw)
-    if not math.isfinite(value):
+    if not math.isfinite(value) and not (allow_inf and value == math.inf):
         raise ParameterError(f"{where}: {field} = {raw!r} is not allowed: must be finite ({unit})")
     return value
 
 
 def _checked(where: str, field: str, value: float, kind: str, unit: str) -> float:
     ok = {"positive": value > 0, "nonnegative": value >= 0, "pressure": 0 < value < math.pi / 2,
-          "helix": 0 <= value < math.pi / 2}.get(kind, True)
+          "helix": 0 <= value < math.pi / 2, "ratio": value > 1}.get(kind, True)
     if not ok:
         rule = {"positive": "> 0", "nonnegative": ">= 0", "pressure": "in (0, 90) deg",
-                "helix": "in [0, 90) deg"}[kind]
+                "helix": "in [0, 90) deg", "ratio": "> 1 (inf: a constant stiffness)"}[kind]
         raise ParameterError(f"{where}: {field} = {value:g} {unit} is not allowed: must be {rule}".replace("  ", " "))
     return value
 
@@ -209,9 +219,14 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
             if v not in (1, -1) or isinstance(v, bool):
                 raise ParameterError(f"{where}: {field} = {v!r} is not allowed: must be 1 or -1")
             signs[field] = int(v)
-        values = {f: _checked(where, f, _number(where, f, e.get(f, 0.0), TABLES["mesh"][f][0]), TABLES["mesh"][f][1],
-                              TABLES["mesh"][f][0])
-                  for f in ("pressure_angle", "helix_angle", "stiffness", "damping_ratio")}
+        defaults = {"backlash": 40e-6, "tvms_ratio": math.inf}
+        values = {f: _checked(where, f, _number(where, f, e.get(f, defaults.get(f, 0.0)), TABLES["mesh"][f][0],
+                                                allow_inf=f == "tvms_ratio"),
+                              TABLES["mesh"][f][1], TABLES["mesh"][f][0])
+                  for f in ("pressure_angle", "helix_angle", "stiffness", "damping_ratio", "backlash", "tvms_ratio",
+                            "tvms_phase", "ste_mean", "ste_amplitude", "ste_phase")}
+        for f in ("tvms_harmonics", "ste_harmonics"):
+            values[f] = _harmonics(where, f, e.get(f, []), TABLES["mesh"][f][0])
         meshes.append(Mesh(e["name"], p, g, pinion_teeth=teeth[0], gear_teeth=teeth[1], pinion_radius=r_p,
                            gear_radius=r_g, **values, **signs))
         first_radius.setdefault(p, r_p)

@@ -1,0 +1,120 @@
+"""The equations of motion of an assembled drivetrain: arrays, vector field, static equilibrium.
+
+With q the vibration about the nominal rigid rotation rho Omega t (`assembly`), y = [q, qdot]:
+
+    M qddot = F_ext - K_L q - C_L qdot - sum_j F_mj G_j,
+    F_mj    = k_j(t) f(x_mj; s_j) + c_mj xdot_mj,     x_mj = G_j . q - e_j(t),  xdot_mj = G_j . qdot - edot_j(t),
+    k_j(t)  = k_0j (1 + cos(Phi_j + phi_kj) / R_j + sum_h ...),   e_j(t) = e_0j + E_j cos(Phi_j + phi_ej) + sum_h ...,
+
+with the mesh phase from time, Phi_j = w_hj t (`assembly.mesh_frequencies`: exact tooth ratios
+through the train), f the dead zone of half width s_j (`jaxgear.physics.mesh`), c_mj = 2 zeta_j
+sqrt(k_0j m_ej), F_ext = T_m e_motor - T_load e_load and the balanced load T_load = T_m / rho_load
+(the rigid mode neither accelerates nor drifts: rho . F_ext = 0). These are the equations of
+`jaxgear.models.twospeed` for any train; for the paper's transmission the two agree to rounding
+(tests/test_drivetrain.py).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from jaxgear.drivetrain import assembly
+from jaxgear.drivetrain.components import Drivetrain
+from jaxgear.integrate.linalg import cholesky_solve
+from jaxgear.physics import excitation, mesh
+
+__all__ = ["DrivetrainArrays", "assemble", "vector_field", "mesh_deflections", "static_equilibrium"]
+
+
+class DrivetrainArrays(eqx.Module):
+    """A drivetrain at one motor speed, as the arrays its vector field reads (SI units)."""
+
+    mass: Float[Array, " n"]  # kg m^2 or kg
+    stiffness: Float[Array, "n n"]  # K_L
+    damping: Float[Array, "n n"]  # C_L
+    G: Float[Array, "m n"]
+    rho: Float[Array, " n"]
+    external_force: Float[Array, " n"]  # N m
+    mesh_stiffness: Float[Array, " m"]  # k_0j, N/m
+    mesh_damping: Float[Array, " m"]  # c_mj, N s/m
+    mesh_frequency: Float[Array, " m"]  # w_hj, rad/s
+    tvms_ratio: Float[Array, " m"]
+    tvms_phase: Float[Array, " m"]
+    tvms_harmonics: Float[Array, "m h 2"]
+    ste_mean: Float[Array, " m"]
+    ste_amplitude: Float[Array, " m"]
+    ste_phase: Float[Array, " m"]
+    ste_harmonics: Float[Array, "m h 2"]
+    backlash: Float[Array, " m"]
+    motor_torque: Float[Array, ""]
+    deadzone_width: Float[Array, ""]
+    smooth: bool = eqx.field(static=True)
+    gate_damping: bool = eqx.field(static=True)
+
+
+def _stacked_harmonics(rows) -> jnp.ndarray:
+    """Per-mesh harmonic tables (H_j, 2) padded with zeros to one (m, H, 2) array."""
+    H = max([r.shape[0] for r in rows] + [0])
+    return jnp.stack([jnp.concatenate([r, jnp.zeros((H - r.shape[0], 2))]) for r in rows])
+
+
+def assemble(dt: Drivetrain, rpm, motor_torque, *, smooth: bool = False, deadzone_width=1e-3,
+             gate_damping: bool = False) -> DrivetrainArrays:
+    """The arrays of `dt` at motor speed `rpm` (rev/min) and motor torque `motor_torque` (N m), balanced load."""
+    lay = assembly.Layout(dt)
+    K, C = assembly.linear_matrices(dt, lay)
+    rho = assembly.rigid_mode(dt, lay)
+    T_m = jnp.asarray(motor_torque, dtype=jnp.float64)
+    load = lay.rotation[dt.load]
+    F = jnp.zeros(lay.n).at[lay.rotation[dt.motor]].set(T_m).at[load].add(-T_m / rho[load])
+    ms = dt.meshes
+    stack = lambda name: jnp.stack([getattr(m, name) for m in ms])  # noqa: E731
+    return DrivetrainArrays(
+        mass=assembly.mass_matrix(dt, lay), stiffness=K, damping=C, G=assembly.mesh_gradients(dt, lay), rho=rho,
+        external_force=F, mesh_stiffness=stack("stiffness"), mesh_damping=assembly.mesh_damping(dt, lay),
+        mesh_frequency=assembly.mesh_frequencies(dt, rpm, lay), tvms_ratio=stack("tvms_ratio"),
+        tvms_phase=stack("tvms_phase"), tvms_harmonics=_stacked_harmonics([m.tvms_harmonics for m in ms]),
+        ste_mean=stack("ste_mean"), ste_amplitude=stack("ste_amplitude"), ste_phase=stack("ste_phase"),
+        ste_harmonics=_stacked_harmonics([m.ste_harmonics for m in ms]), backlash=stack("backlash"),
+        motor_torque=T_m, deadzone_width=jnp.asarray(deadzone_width, dtype=jnp.float64), smooth=bool(smooth),
+        gate_damping=bool(gate_damping))
+
+
+def mesh_deflections(t, q, qdot, a: DrivetrainArrays):
+    """(x_m, xdot_m, k, F_m) of every mesh at time t, time-based phase."""
+    phase, rate = a.mesh_frequency * t, a.mesh_frequency
+    k, _ = jax.vmap(excitation.tvms)(phase, rate, a.mesh_stiffness, a.tvms_ratio, a.tvms_phase, a.tvms_harmonics)
+    e, edot = jax.vmap(excitation.ste)(phase, rate, a.ste_mean, a.ste_amplitude, a.ste_phase, a.ste_harmonics)
+    x = a.G @ q - e
+    xdot = a.G @ qdot - edot
+    force = mesh.mesh_force(x, xdot, k, a.mesh_damping, a.backlash, smooth=a.smooth, width=a.deadzone_width,
+                            gate=a.gate_damping)
+    return x, xdot, k, force
+
+
+def vector_field(t, y, a: DrivetrainArrays):
+    """dy/dt for y = [q, qdot] (t in s; q in rad and m)."""
+    n = a.mass.shape[0]
+    q, qdot = y[:n], y[n:]
+    _, _, _, force = mesh_deflections(t, q, qdot, a)
+    acc = (a.external_force - a.stiffness @ q - a.damping @ qdot - a.G.T @ force) / a.mass
+    return jnp.concatenate([qdot, acc])
+
+
+def static_equilibrium(a: DrivetrainArrays):
+    """y* of static equilibrium: teeth on the loaded flank, e = e_0, k = k_0, qdot = 0, no rigid component.
+
+    Solves (K_L + sum_j k_0j G_j G_j^T) q = F_ext + sum_j k_0j (sign(T_m) s_j + e_0j) G_j on the
+    complement of rho (the matrix plus c b b^T, b = rho / |rho|, is positive definite: an unrolled
+    Cholesky, no LAPACK inside a batched program)."""
+    n = a.mass.shape[0]
+    K = a.stiffness + a.G.T @ (a.mesh_stiffness[:, None] * a.G)
+    side = jnp.where(a.motor_torque >= 0, 1.0, -1.0)
+    rhs = a.external_force + (a.mesh_stiffness * (side * a.backlash + a.ste_mean)) @ a.G
+    b = a.rho / jnp.linalg.norm(a.rho)
+    scale = jnp.trace(K) / n
+    q = cholesky_solve(K + scale * jnp.outer(b, b), rhs - b * (b @ rhs))
+    return jnp.concatenate([q, jnp.zeros(n)])
