@@ -34,6 +34,7 @@ nav:
       - Gradients and tuning: gradients.md
       - Gear shifts: shift.md
       - Models and your own: models.md
+      - Your own gearbox, described: drivetrains.md
       - Performance and scale: performance.md
   - Physics and numerics:
       - The model as implemented: model.md
