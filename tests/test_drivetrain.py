@@ -198,3 +198,170 @@ def test_the_described_transmission_has_the_hand_written_vector_field_and_equili
     x_t = np.asarray(a_t.G) @ y_t[:n_t]
     x_d = np.asarray(a_d.G) @ y_d[:n_d]
     np.testing.assert_allclose(x_d, x_t, rtol=1e-12)  # the static mesh deflections, m
+
+
+# --- drivetrains generated at random: what the equations promise for any train ------------------------------
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@st.composite
+def drivetrains(draw, damped=True, excited=True):
+    """A reducer of 1-3 stages between a motor and a load body: random teeth, radii (one module per mesh),
+    angles, sides, hands, axes, supports (isotropic, per axis or a full SPD matrix), stiffnesses, backlash."""
+    stages = draw(st.integers(1, 3))
+    rnd = lambda lo, hi: draw(st.floats(lo, hi))  # noqa: E731
+    loguni = lambda lo, hi: float(10 ** draw(st.floats(np.log10(lo), np.log10(hi))))  # noqa: E731
+    axes = st.sampled_from(["", "x", "y", "z", "xy", "yz", "xz", "xyz"])
+    bodies = [{"name": "motor", "inertia": loguni(1e-3, 1e-1)}]
+    couplings, supports, meshes = [], [], []
+    previous = "motor"
+    for k in range(stages):
+        p, g = f"p{k}", f"g{k}"
+        zp, zg = draw(st.integers(12, 40)), draw(st.integers(12, 90))
+        module = rnd(1e-3, 4e-3)
+        for name, z in ((p, zp), (g, zg)):
+            ax = draw(axes)
+            inertia = loguni(1e-5, 1e-2)
+            bodies.append({"name": name, "inertia": inertia, "axes": ax, "mass": "disc"})
+            if ax:
+                kind = draw(st.sampled_from(["iso", "axes", "full"]))
+                if kind == "iso":
+                    stiff = loguni(1e6, 1e9)
+                elif kind == "axes":
+                    stiff = [loguni(1e6, 1e9) for _ in ax]
+                else:
+                    A = np.array([[rnd(-1, 1) for _ in range(3)] for _ in range(3)])
+                    stiff = (loguni(1e6, 1e9) * (A @ A.T + 0.1 * np.eye(3))).tolist()
+                supports.append({"name": f"b_{name}", "body": name, "stiffness": stiff,
+                                 "damping": rnd(10, 1000) if damped else 0.0})
+        couplings.append({"name": f"shaft{k}", "between": [previous, p], "stiffness": loguni(1e3, 1e7),
+                          "damping": rnd(0.1, 10) if damped else 0.0})
+        meshes.append({"name": f"m{k}", "pinion": p, "gear": g, "teeth": [zp, zg],
+                       "radii": [module * zp / 2, module * zg / 2], "pressure_angle": rnd(0.25, 0.45),
+                       "helix_angle": rnd(0.0, 0.5), "side": draw(st.sampled_from([1, -1])),
+                       "hand": draw(st.sampled_from([1, -1])), "stiffness": loguni(1e8, 1e9),
+                       "damping_ratio": rnd(0.01, 0.1) if damped else 0.0, "backlash": loguni(1e-5, 1e-4),
+                       "tvms_ratio": rnd(3, 20) if excited else float("inf"),
+                       "ste_amplitude": loguni(1e-6, 3e-5) if excited else 0.0})
+        previous = g
+    bodies.append({"name": "load", "inertia": loguni(0.1, 100)})
+    couplings.append({"name": "output", "between": [previous, "load"], "stiffness": loguni(1e3, 1e5),
+                      "damping": rnd(0.1, 10) if damped else 0.0})
+    return from_dict({"name": "generated", "motor": "motor", "load": "load", "body": bodies, "coupling": couplings,
+                      "support": supports, "mesh": meshes}), draw(st.floats(-300.0, 300.0)), draw(st.integers(0, 2**31))
+
+
+def _random_state(dt, lay, seed, scale=3.0):
+    rng = np.random.default_rng(seed)
+    s = float(np.max([float(m.backlash) for m in dt.meshes]))
+    q = rng.normal(size=lay.n) * scale * s * np.where(["theta" in c for c in lay.coordinates], 30.0, 1.0)
+    return np.concatenate([q, rng.normal(size=lay.n)])
+
+
+@settings(max_examples=12)
+@given(drivetrains())
+def test_generated_trains_agree_with_an_independent_eigen_solve_and_have_one_rigid_mode(case):
+    dt, _, _ = case
+    lay = A.Layout(dt)
+    M0, K0, coords = _simple_matrices(dt)
+    K_L, _ = A.linear_matrices(dt, lay)
+    G = np.asarray(A.mesh_gradients(dt, lay))
+    k0 = np.array([float(m.stiffness) for m in dt.meshes])
+    K1 = np.asarray(K_L) + G.T @ (k0[:, None] * G)
+    w0 = scipy.linalg.eigh(K0, M0, eigvals_only=True)
+    w1 = scipy.linalg.eigh(K1, np.diag(np.asarray(A.mass_matrix(dt, lay))), eigvals_only=True)
+    np.testing.assert_allclose(w1[1:], w0[1:], rtol=1e-8)
+    assert abs(w1[0]) < 1e-7 * w1[1] and w1[1] > 0  # one rigid mode, the rest positive
+    rho = np.asarray(A.rigid_mode(dt, lay))
+    assert rho[lay.rotation["motor"]] == 1.0
+    assert np.abs(K1 @ rho).max() <= 1e-9 * np.abs(K1).max() * np.abs(rho).max()
+    assert np.abs(G @ rho).max() <= 1e-12 * np.abs(G).max() * np.abs(rho).max()
+
+
+@settings(max_examples=12)
+@given(drivetrains())
+def test_newtons_third_law_holds_at_every_mesh(case):
+    """The mesh force on the pinion is -F n and on the gear +F n, component by component on the axes they have;
+    its torques are -F side r cos(beta) on each: no net work in the rigid rotation (G . rho = 0)."""
+    dt, _, _ = case
+    lay = A.Layout(dt)
+    G = np.asarray(A.mesh_gradients(dt, lay))
+    for j, m in enumerate(dt.meshes):
+        n = np.asarray(m.line_of_action())
+        assert abs(np.linalg.norm(n) - 1.0) < 1e-14
+        Q = -1.0 * G[j]  # the generalised force of a unit mesh force
+        for body, sign in ((m.pinion, -1.0), (m.gear, 1.0)):
+            for a in dt.body(body).axes:
+                assert Q[lay.translation[(body, a)]] == pytest.approx(sign * n["xyz".index(a)], abs=1e-15)
+        cb = np.cos(float(m.helix_angle))
+        assert Q[lay.rotation[m.pinion]] == pytest.approx(-m.side * float(m.pinion_radius) * cb, rel=1e-14)
+        assert Q[lay.rotation[m.gear]] == pytest.approx(-m.side * float(m.gear_radius) * cb, rel=1e-14)
+
+
+def _dH_dt(t, y, a):
+    import jax
+
+    from jaxgear.drivetrain import dynamics
+
+    f = dynamics.vector_field(t, y, a)
+    return float(jax.jvp(lambda tt, yy: dynamics.energy(tt, yy, a), (t, y), (1.0, f))[1])
+
+
+@settings(max_examples=10)
+@given(drivetrains(damped=False, excited=False))
+def test_energy_is_conserved_without_damping_and_excitation_through_contact_loss(case):
+    """dH/dt = 0 at random states, teeth in the gap, on the drive flank or the back flank (impacts conserve H)."""
+    from jaxgear.drivetrain import dynamics
+
+    dt, T_m, seed = case
+    lay = A.Layout(dt)
+    a = dynamics.assemble(dt, 3000.0, T_m)
+    y = _random_state(dt, lay, seed)
+    n = lay.n
+    q, v = y[:n], y[n:]
+    f = np.asarray(dynamics.vector_field(0.0, y, a))
+    scale = np.abs(v * np.asarray(a.mass) * f[n:]).sum() + abs(float(np.asarray(a.external_force) @ v)) + 1e-30
+    assert abs(_dH_dt(0.0, y, a)) <= 1e-9 * scale
+
+
+@settings(max_examples=10)
+@given(drivetrains())
+def test_power_balances_with_damping_and_excitation(case):
+    """dH/dt along the motion equals the parametric work less the dissipation (`dynamics.power`)."""
+    from jaxgear.drivetrain import dynamics
+
+    dt, T_m, seed = case
+    lay = A.Layout(dt)
+    a = dynamics.assemble(dt, 2500.0, T_m)
+    y = _random_state(dt, lay, seed)
+    t = 1e-3 * (seed % 97)
+    got, want = _dH_dt(t, y, a), float(dynamics.power(t, y, a))
+    n = lay.n
+    f = np.asarray(dynamics.vector_field(t, y, a))
+    scale = np.abs(y[n:] * np.asarray(a.mass) * f[n:]).sum() + abs(want) + 1e-30
+    assert abs(got - want) <= 1e-9 * scale
+
+
+@settings(max_examples=10)
+@given(drivetrains(excited=False))
+def test_the_static_equilibrium_is_one_and_has_no_rigid_component(case):
+    """With constant stiffness and STE, y* is at rest (qddot = 0, teeth on the loaded flank) and rho . q* = 0."""
+    from jaxgear.drivetrain import dynamics
+
+    dt, T_m, _ = case
+    if abs(T_m) < 1.0:
+        T_m = 100.0
+    lay = A.Layout(dt)
+    a = dynamics.assemble(dt, 3000.0, T_m)
+    y = np.asarray(dynamics.static_equilibrium(a))
+    n = lay.n
+    acc = np.asarray(dynamics.vector_field(0.0, y, a))[n:]
+    force_scale = np.abs(np.asarray(a.external_force)).max() + np.abs(np.asarray(a.stiffness) @ y[:n]).max()
+    assert np.abs(np.asarray(a.mass) * acc).max() <= 1e-8 * force_scale
+    x = np.asarray(a.G) @ y[:n]
+    flank = np.array([m.side * np.sign(float(a.rho[lay.rotation[m.pinion]])) for m in dt.meshes])
+    assert np.all(np.sign(T_m) * flank * x > np.asarray(a.backlash))  # in contact on the flank the torque loads
+    rho = np.asarray(a.rho)
+    assert abs(rho @ y[:n]) <= 1e-10 * np.linalg.norm(rho) * np.linalg.norm(y[:n])

@@ -26,7 +26,8 @@ from jaxgear.drivetrain.components import Drivetrain
 from jaxgear.integrate.linalg import cholesky_solve
 from jaxgear.physics import excitation, mesh
 
-__all__ = ["DrivetrainArrays", "assemble", "vector_field", "mesh_deflections", "static_equilibrium"]
+__all__ = ["DrivetrainArrays", "assemble", "vector_field", "mesh_deflections", "static_equilibrium", "energy",
+           "power"]
 
 
 class DrivetrainArrays(eqx.Module):
@@ -49,6 +50,7 @@ class DrivetrainArrays(eqx.Module):
     ste_phase: Float[Array, " m"]
     ste_harmonics: Float[Array, "m h 2"]
     backlash: Float[Array, " m"]
+    flank: Float[Array, " m"]  # +1 / -1: the sign of x_m on the flank a positive motor torque loads
     motor_torque: Float[Array, ""]
     deadzone_width: Float[Array, ""]
     smooth: bool = eqx.field(static=True)
@@ -79,15 +81,21 @@ def assemble(dt: Drivetrain, rpm, motor_torque, *, smooth: bool = False, deadzon
         tvms_phase=stack("tvms_phase"), tvms_harmonics=_stacked_harmonics([m.tvms_harmonics for m in ms]),
         ste_mean=stack("ste_mean"), ste_amplitude=stack("ste_amplitude"), ste_phase=stack("ste_phase"),
         ste_harmonics=_stacked_harmonics([m.ste_harmonics for m in ms]), backlash=stack("backlash"),
+        flank=jnp.stack([m.side * jnp.sign(rho[lay.rotation[m.pinion]]) for m in ms]),
         motor_torque=T_m, deadzone_width=jnp.asarray(deadzone_width, dtype=jnp.float64), smooth=bool(smooth),
         gate_damping=bool(gate_damping))
 
 
+def _excitation(t, a: DrivetrainArrays):
+    phase, rate = a.mesh_frequency * t, a.mesh_frequency
+    k, kdot = jax.vmap(excitation.tvms)(phase, rate, a.mesh_stiffness, a.tvms_ratio, a.tvms_phase, a.tvms_harmonics)
+    e, edot = jax.vmap(excitation.ste)(phase, rate, a.ste_mean, a.ste_amplitude, a.ste_phase, a.ste_harmonics)
+    return k, kdot, e, edot
+
+
 def mesh_deflections(t, q, qdot, a: DrivetrainArrays):
     """(x_m, xdot_m, k, F_m) of every mesh at time t, time-based phase."""
-    phase, rate = a.mesh_frequency * t, a.mesh_frequency
-    k, _ = jax.vmap(excitation.tvms)(phase, rate, a.mesh_stiffness, a.tvms_ratio, a.tvms_phase, a.tvms_harmonics)
-    e, edot = jax.vmap(excitation.ste)(phase, rate, a.ste_mean, a.ste_amplitude, a.ste_phase, a.ste_harmonics)
+    k, _, e, edot = _excitation(t, a)
     x = a.G @ q - e
     xdot = a.G @ qdot - edot
     force = mesh.mesh_force(x, xdot, k, a.mesh_damping, a.backlash, smooth=a.smooth, width=a.deadzone_width,
@@ -107,14 +115,45 @@ def vector_field(t, y, a: DrivetrainArrays):
 def static_equilibrium(a: DrivetrainArrays):
     """y* of static equilibrium: teeth on the loaded flank, e = e_0, k = k_0, qdot = 0, no rigid component.
 
-    Solves (K_L + sum_j k_0j G_j G_j^T) q = F_ext + sum_j k_0j (sign(T_m) s_j + e_0j) G_j on the
+    The flank a mesh's teeth are pressed on follows the power flow: the torque reaching the pinion
+    has the sign of T_m rho_p (its power T rho_p Omega flows downstream), and the mesh torque on
+    the pinion, -F side r_p cos(beta), balances it, so F and x_m have the sign of
+    sign(T_m) sign(rho_p) side = sign(T_m) `flank`. Solves
+    (K_L + sum_j k_0j G_j G_j^T) q = F_ext + sum_j k_0j (sign(T_m) flank_j s_j + e_0j) G_j on the
     complement of rho (the matrix plus c b b^T, b = rho / |rho|, is positive definite: an unrolled
     Cholesky, no LAPACK inside a batched program)."""
     n = a.mass.shape[0]
     K = a.stiffness + a.G.T @ (a.mesh_stiffness[:, None] * a.G)
     side = jnp.where(a.motor_torque >= 0, 1.0, -1.0)
-    rhs = a.external_force + (a.mesh_stiffness * (side * a.backlash + a.ste_mean)) @ a.G
+    rhs = a.external_force + (a.mesh_stiffness * (side * a.flank * a.backlash + a.ste_mean)) @ a.G
     b = a.rho / jnp.linalg.norm(a.rho)
     scale = jnp.trace(K) / n
     q = cholesky_solve(K + scale * jnp.outer(b, b), rhs - b * (b @ rhs))
     return jnp.concatenate([q, jnp.zeros(n)])
+
+
+def energy(t, y, a: DrivetrainArrays):
+    """H = T + V_L + sum_j k_j(t) V(x_mj) - F_ext . q (J): conserved without damping and with constant k and e.
+
+    V is the dead-zone potential (dV/dx = f), so contact loss and impacts conserve it too."""
+    n = a.mass.shape[0]
+    q, qdot = y[:n], y[n:]
+    x, _, k, _ = mesh_deflections(t, q, qdot, a)
+    V = mesh.deadzone_energy(x, a.backlash, smooth=a.smooth, width=a.deadzone_width)
+    return 0.5 * qdot @ (a.mass * qdot) + 0.5 * q @ (a.stiffness @ q) + k @ V - a.external_force @ q
+
+
+def power(t, y, a: DrivetrainArrays):
+    """dH/dt along the motion (W): the parametric excitation's work less the dissipation,
+
+    sum_j [kdot_j V_j - k_j f_j edot_j - c_mj g_j xdot_mj (xdot_mj + edot_j)] - qdot^T C_L qdot,
+    g_j the contact gate (1 unless `gate_damping`)."""
+    n = a.mass.shape[0]
+    q, qdot = y[:n], y[n:]
+    k, kdot, e, edot = _excitation(t, a)
+    x, xdot = a.G @ q - e, a.G @ qdot - edot
+    kw = dict(smooth=a.smooth, width=a.deadzone_width)
+    f = mesh.deadzone(x, a.backlash, **kw)
+    viscous = mesh.mesh_force(x, xdot, k, a.mesh_damping, a.backlash, gate=a.gate_damping, **kw) - k * f
+    parametric = kdot * mesh.deadzone_energy(x, a.backlash, **kw) - k * f * edot
+    return jnp.sum(parametric - viscous * (xdot + edot)) - qdot @ (a.damping @ qdot)
