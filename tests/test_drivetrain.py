@@ -365,3 +365,44 @@ def test_the_static_equilibrium_is_one_and_has_no_rigid_component(case):
     assert np.all(np.sign(T_m) * flank * x > np.asarray(a.backlash))  # in contact on the flank the torque loads
     rho = np.asarray(a.rho)
     assert abs(rho @ y[:n]) <= 1e-10 * np.linalg.norm(rho) * np.linalg.norm(y[:n])
+
+
+def test_the_spur_pair_on_rigid_bearings_is_kahraman_and_singhs_pair():
+    """One law: the shipped spur pair with its bearings made rigid (no translations) gives, at random states and
+    times, the gear_pair model's x'' for x = x_m / s, tau = omega_n t, zeta, kappa_1 = 1/R, F_m = T_m/(r_p k_0 s),
+    the STE's F_a = E / s at Omega = w_h / omega_n."""
+    import tomllib
+
+    from jaxgear.drivetrain import GEARBOXES, dynamics
+    from jaxgear.models import gear_pair as GP
+
+    data = tomllib.loads((GEARBOXES / "spur_pair.toml").read_text())
+    on_bearings = from_dict(data)
+    assert [c for c in A.Layout(on_bearings).coordinates] == ["pinion.theta", "pinion.x", "pinion.y", "wheel.theta",
+                                                             "wheel.x", "wheel.y"]
+    for body in data["body"]:
+        body["axes"] = ""
+    data["support"] = []
+    dt = from_dict(data)
+    (m,) = dt.meshes
+    T_m, rpm = 120.0, 4000.0
+    a = dynamics.assemble(dt, rpm, T_m)
+    k0, s, r_p = float(m.stiffness), float(m.backlash), float(m.pinion_radius)
+    m_e = float(A.equivalent_masses(dt)[0])
+    w_n = np.sqrt(k0 / m_e)
+    w_h = float(a.mesh_frequency[0])
+    E = float(m.ste_amplitude)
+    pair = GP.assemble(GP.GearPairParams(damping_ratio=float(m.damping_ratio), mean_force=T_m / (r_p * k0 * s),
+                                         force_amplitude=E / s, frequency=w_h / w_n,
+                                         stiffness_variation=[[1.0 / float(m.tvms_ratio)]], excitation="ste"))
+    G = np.asarray(a.G)[0]
+    rng = np.random.default_rng(7)
+    for _ in range(6):
+        t = rng.uniform(0.0, 1e-2)
+        y = np.concatenate([rng.normal(size=2) * 3 * s / r_p, rng.normal(size=2) * 2.0])
+        e = E * np.cos(w_h * t)
+        edot, eddot = -E * w_h * np.sin(w_h * t), -E * w_h**2 * np.cos(w_h * t)
+        x, xdot = G @ y[:2] - e, G @ y[2:] - edot
+        xddot = G @ np.asarray(dynamics.vector_field(t, y, a))[2:] - eddot
+        want = np.asarray(GP.vector_field(w_n * t, np.array([x / s, xdot / (s * w_n)]), pair))[1]
+        assert xddot / (s * w_n**2) == pytest.approx(float(want), rel=1e-9, abs=1e-9 * (abs(x) / s + 1))

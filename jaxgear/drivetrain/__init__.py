@@ -12,7 +12,7 @@ from jaxgear.drivetrain.components import AXES, Body, Coupling, Drivetrain, Enga
 from jaxgear.drivetrain.description import from_dict, from_toml
 
 __all__ = ["AXES", "Body", "Coupling", "Drivetrain", "Engagement", "Lock", "Mesh", "Support", "from_dict",
-           "from_toml", "shipped", "SHIPPED"]
+           "from_toml", "shipped", "SHIPPED", "GEARBOXES"]
 
 GEARBOXES = Path(__file__).with_name("gearboxes")
 SHIPPED = tuple(sorted(p.stem for p in GEARBOXES.glob("*.toml")))
