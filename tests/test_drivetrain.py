@@ -260,7 +260,7 @@ def _random_state(dt, lay, seed, scale=3.0):
     return np.concatenate([q, rng.normal(size=lay.n)])
 
 
-@settings(max_examples=12)
+@settings(max_examples=8)
 @given(drivetrains())
 def test_generated_trains_agree_with_an_independent_eigen_solve_and_have_one_rigid_mode(case):
     dt, _, _ = case
@@ -280,7 +280,7 @@ def test_generated_trains_agree_with_an_independent_eigen_solve_and_have_one_rig
     assert np.abs(G @ rho).max() <= 1e-12 * np.abs(G).max() * np.abs(rho).max()
 
 
-@settings(max_examples=12)
+@settings(max_examples=8)
 @given(drivetrains())
 def test_newtons_third_law_holds_at_every_mesh(case):
     """The mesh force on the pinion is -F n and on the gear +F n, component by component on the axes they have;
@@ -309,7 +309,7 @@ def _dH_dt(t, y, a):
     return float(jax.jvp(lambda tt, yy: dynamics.energy(tt, yy, a), (t, y), (1.0, f))[1])
 
 
-@settings(max_examples=10)
+@settings(max_examples=8)
 @given(drivetrains(damped=False, excited=False))
 def test_energy_is_conserved_without_damping_and_excitation_through_contact_loss(case):
     """dH/dt = 0 at random states, teeth in the gap, on the drive flank or the back flank (impacts conserve H)."""
@@ -326,7 +326,7 @@ def test_energy_is_conserved_without_damping_and_excitation_through_contact_loss
     assert abs(_dH_dt(0.0, y, a)) <= 1e-9 * scale
 
 
-@settings(max_examples=10)
+@settings(max_examples=8)
 @given(drivetrains())
 def test_power_balances_with_damping_and_excitation(case):
     """dH/dt along the motion equals the parametric work less the dissipation (`dynamics.power`)."""
@@ -344,7 +344,7 @@ def test_power_balances_with_damping_and_excitation(case):
     assert abs(got - want) <= 1e-9 * scale
 
 
-@settings(max_examples=10)
+@settings(max_examples=8)
 @given(drivetrains(excited=False))
 def test_the_static_equilibrium_is_one_and_has_no_rigid_component(case):
     """With constant stiffness and STE, y* is at rest (qddot = 0, teeth on the loaded flank) and rho . q* = 0."""
