@@ -115,7 +115,8 @@ def test_natural_frequencies_agree_with_an_independent_eigen_solve(gear):
 PAIR = {"name": "pair", "motor": "pinion", "load": "wheel",
         "body": [{"name": "pinion", "inertia": 1e-4, "mass": 1.0, "axes": "xy"},
                  {"name": "wheel", "inertia": 1e-3, "mass": 2.0, "axes": "xy"}],
-        "support": [{"name": "bp", "body": "pinion", "stiffness": [1e8, 2e8], "damping": 100.0}],
+        "support": [{"name": "bp", "body": "pinion", "stiffness": [1e8, 2e8], "damping": 100.0},
+                    {"name": "bw", "body": "wheel", "stiffness": 1e8}],
         "mesh": [{"name": "m", "pinion": "pinion", "gear": "wheel", "teeth": [20, 40], "radii": ["20 mm", "40 mm"],
                   "pressure_angle": "20deg", "stiffness": 3e8}]}
 
@@ -406,3 +407,21 @@ def test_the_spur_pair_on_rigid_bearings_is_kahraman_and_singhs_pair():
         xddot = G @ np.asarray(dynamics.vector_field(t, y, a))[2:] - eddot
         want = np.asarray(GP.vector_field(w_n * t, np.array([x / s, xdot / (s * w_n)]), pair))[1]
         assert xddot / (s * w_n**2) == pytest.approx(float(want), rel=1e-9, abs=1e-9 * (abs(x) / s + 1))
+
+
+@pytest.mark.parametrize("change, said", [
+    (lambda d: d["support"].clear(), "has no stiffness: give its support a stiffness along x, or drop x from its "
+                                     "axes (the train has 4 free motion(s) beside its rigid rotation)"),
+    (lambda d: d["support"][0].update(stiffness=[1e8, 0.0]), "pinion.y has no stiffness"),
+    (lambda d: (d["body"][1].update(axes="xyz"), d["support"][1].update(stiffness=[1e8, 1e8, 0.0])),
+     "wheel.z has no stiffness: give its support a stiffness along z, or drop z"),
+])
+def test_a_degree_of_freedom_without_stiffness_is_named_with_its_mend(change, said):
+    import copy
+
+    d = copy.deepcopy(PAIR)
+    from_dict(d)  # sound as given
+    change(d)
+    with pytest.raises(ParameterError) as err:
+        from_dict(d)
+    assert said in str(err.value) and "\n" not in str(err.value)

@@ -303,7 +303,42 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
     name = data.get("name", default_name)
     dt = Drivetrain(str(name), built, couplings, supports, meshes, engagements=engagements, motor=motor, load=load)
     _check_connected(dt)
+    for variant in [dt.engage(e.name) for e in dt.engagements] or [dt]:
+        _check_stiff(variant)
     return dt
+
+
+def _check_stiff(dt: Drivetrain) -> None:
+    """One rigid mode and no other: a coordinate with neither inertia nor stiffness is named, and how to mend it."""
+    from jaxgear.drivetrain import assembly
+
+    lay = assembly.Layout(dt)
+    K, _ = (np.asarray(x) for x in assembly.linear_matrices(dt, lay))
+    G = np.asarray(assembly.mesh_gradients(dt, lay))
+    k0 = np.array([float(m.stiffness) for m in dt.meshes])
+    K = K + G.T @ (k0[:, None] * G) if len(k0) else K
+    m = np.asarray(assembly.mass_matrix(dt, lay))
+    d = 1.0 / np.sqrt(m)
+    w, V = np.linalg.eigh(d[:, None] * K * d[None, :])  # M^-1/2 K M^-1/2: its null space is M^1/2 (K's)
+    # rounding leaves the null eigenvalues at ~eps |K/M|; a soft mode of a real train (a vehicle on its tyre,
+    # omega^2 ~ 100) stands 1e9 above that
+    free = V[:, w < 1e-13 * max(w.max(), 1e-300)]
+    if free.shape[1] <= 1:
+        return
+    rho = np.sqrt(m) * np.asarray(assembly.rigid_mode(dt, lay))
+    rho /= np.linalg.norm(rho)
+    other = free - np.outer(rho, rho @ free)  # the null directions beside the rigid rotation
+    u, sv, _ = np.linalg.svd(other, full_matrices=False)
+    share = u[:, 0] ** 2  # each coordinate's share of the free motion's kinetic energy
+    translation = np.array(["theta" not in c for c in lay.coordinates])
+    share = np.where(translation, share * (1 + 1e-9), share)  # a tie names the translation
+    worst = lay.coordinates[int(np.argmax(share))]
+    body, _, coordinate = worst.partition(".")
+    mend = ("give its support a stiffness along " + coordinate + f", or drop {coordinate} from its axes"
+            if coordinate != "theta" else "join it to the train by a coupling or a mesh")
+    where = f" ({dt.name})" if "(" in dt.name else ""
+    raise ParameterError(f"body {body!r}{where}: {worst} has no stiffness: {mend} (the train has "
+                         f"{free.shape[1] - 1} free motion(s) beside its rigid rotation)")
 
 
 def _check_connected(dt: Drivetrain) -> None:
