@@ -425,3 +425,43 @@ def test_a_degree_of_freedom_without_stiffness_is_named_with_its_mend(change, sa
     with pytest.raises(ParameterError) as err:
         from_dict(d)
     assert said in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("gear", [1, 2])
+def test_the_described_transmissions_natural_frequencies_are_the_specifications(gear):
+    """`modes.natural_frequencies` of the shipped description against the specification's S5 list (Hz)."""
+    from test_linear import MODEL_FREQUENCIES
+
+    from jaxgear.drivetrain import modes
+
+    got = [m["frequency_hz"] for m in modes.natural_frequencies(shipped("twospeed").engage(f"gear_{gear}"))]
+    np.testing.assert_allclose(got, MODEL_FREQUENCIES[gear], rtol=1e-3, atol=0.01)
+
+
+def test_the_three_stage_reducer_turns_at_its_tooth_ratio_and_its_resonance_speeds_are_the_crossings():
+    from jaxgear.drivetrain import dynamics, modes
+
+    dt = shipped("three_stage")
+    lay = A.Layout(dt)
+    rho = np.asarray(A.rigid_mode(dt, lay, by="teeth"))
+    assert rho[lay.rotation["machine"]] == pytest.approx(-(20 / 60) * (25 / 70) * (28 / 70), rel=1e-14)
+    a = dynamics.assemble(dt, 1500.0, 80.0)
+    y = np.asarray(dynamics.static_equilibrium(a))
+    x = np.asarray(a.G) @ y[:lay.n]
+    assert np.all(np.asarray(a.flank) * x > np.asarray(a.backlash))  # every mesh pressed on its loaded flank
+    assert list(np.asarray(a.flank)) == [1.0, 1.0, 1.0]  # sides +1, -1, +1 under rho_p = 1, < 0, > 0
+    freqs = modes.natural_frequencies(dt)
+    assert len(freqs) == lay.n - 1 and all(f["frequency_hz"] > 0 for f in freqs)
+    assert all(abs(sum(s for _, s in f["bodies"])) <= 1.0 + 1e-12 for f in freqs)
+    found = modes.resonance_speeds(dt, (500.0, 3000.0), orders=(1, 2))
+    want = 0
+    for f in freqs:
+        for m in dt.meshes:
+            per_rpm = m.pinion_teeth * abs(rho[lay.rotation[m.pinion]]) / 60.0
+            want += sum(500.0 <= f["frequency_hz"] / (h * per_rpm) <= 3000.0 for h in (1, 2))
+    assert len(found) == want > 0
+    for r in found:
+        m = next(x for x in dt.meshes if x.name == r["mesh"])
+        excitation_hz = r["order"] * m.pinion_teeth * abs(rho[lay.rotation[m.pinion]]) * r["rpm"] / 60.0
+        assert excitation_hz == pytest.approx(r["frequency_hz"], rel=1e-12) and 500.0 <= r["rpm"] <= 3000.0
+    assert [r["rpm"] for r in found] == sorted(r["rpm"] for r in found)

@@ -1,5 +1,6 @@
 """Drivetrains described as data: components (`components`), a TOML description (`description`), the assembled
-matrices (`assembly`) and the shipped gearboxes (`gearboxes/*.toml`, `shipped`).
+matrices (`assembly`), the equations of motion (`dynamics`), the linearised summary (`modes`) and the shipped
+gearboxes (`gearboxes/*.toml`, `shipped`).
 
 Issue 25's first layer: the description and its linear assembly. The paper's transmission is
 `shipped("twospeed")`; its matrices equal `jaxgear.models.twospeed.assemble`'s in both gears

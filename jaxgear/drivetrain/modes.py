@@ -1,0 +1,71 @@
+"""The linearised drivetrain for the engineer: natural frequencies, the bodies each mode moves, resonance speeds.
+
+Undamped, contact kept, mean mesh stiffness: K = K_L + sum_j k_0j G_j G_j^T, M diagonal,
+
+    K phi = omega^2 M phi,     f = omega / (2 pi),
+
+the rigid rotation (omega = 0) left out. A mode's dominant bodies are those holding the largest
+shares of its kinetic energy (phi_k^2 M_k summed over each body's coordinates). The Campbell
+diagram crosses these frequencies with the mesh orders: mesh j excites at h f_hj(N),
+f_hj = z_pj |rho_pj| N / 60 (rho through the teeth), so order h of mesh j meets mode f_n at
+
+    N = 60 f_n / (h z_pj |rho_pj|)   rev/min.
+
+Host-side NumPy (`numpy.linalg.eigh`, once per call): this is a description's summary, not a
+step inside a batched program.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from jaxgear.drivetrain import assembly
+from jaxgear.drivetrain.components import Drivetrain
+
+__all__ = ["natural_frequencies", "resonance_speeds"]
+
+
+def natural_frequencies(dt: Drivetrain, shares: int = 3) -> list[dict]:
+    """Ascending undamped natural frequencies (Hz), the rigid mode left out, each with its dominant bodies.
+
+    Returns [{"frequency_hz", "bodies": [(body, share of the kinetic energy), ...]}] (at most `shares` bodies,
+    largest first)."""
+    lay = assembly.Layout(dt)
+    K, _ = (np.asarray(x) for x in assembly.linear_matrices(dt, lay))
+    G = np.asarray(assembly.mesh_gradients(dt, lay))
+    k0 = np.array([float(m.stiffness) for m in dt.meshes])
+    if len(k0):
+        K = K + G.T @ (k0[:, None] * G)
+    m = np.asarray(assembly.mass_matrix(dt, lay))
+    d = 1.0 / np.sqrt(m)
+    w2, V = np.linalg.eigh(d[:, None] * K * d[None, :])
+    body_of = [c.partition(".")[0] for c in lay.coordinates]
+    out = []
+    for k in np.argsort(w2)[1:]:  # the first is the rigid rotation (the description check keeps it alone)
+        energy = V[:, k] ** 2  # mass-weighted: each coordinate's share of the mode's kinetic energy
+        per_body: dict[str, float] = {}
+        for b, e in zip(body_of, energy):
+            per_body[b] = per_body.get(b, 0.0) + float(e)
+        top = sorted(per_body.items(), key=lambda kv: -kv[1])[:shares]
+        out.append({"frequency_hz": float(np.sqrt(max(w2[k], 0.0)) / (2 * np.pi)),
+                    "bodies": [(b, round(e, 4)) for b, e in top]})
+    return out
+
+
+def resonance_speeds(dt: Drivetrain, rpm_range: tuple[float, float], orders=(1, 2, 3)) -> list[dict]:
+    """Every crossing of a mesh order with a natural frequency inside `rpm_range` (rev/min of the motor).
+
+    Returns [{"rpm", "mesh", "order", "frequency_hz"}] sorted by speed."""
+    lay = assembly.Layout(dt)
+    rho = np.asarray(assembly.rigid_mode(dt, lay, by="teeth"))
+    lo, hi = sorted(float(r) for r in rpm_range)
+    found = []
+    for mode in natural_frequencies(dt):
+        for mesh in dt.meshes:
+            per_rpm = mesh.pinion_teeth * abs(rho[lay.rotation[mesh.pinion]]) / 60.0  # Hz of order 1 per rpm
+            for h in orders:
+                n = mode["frequency_hz"] / (h * per_rpm)
+                if lo <= n <= hi:
+                    found.append({"rpm": float(n), "mesh": mesh.name, "order": int(h),
+                                  "frequency_hz": mode["frequency_hz"]})
+    return sorted(found, key=lambda r: r["rpm"])
