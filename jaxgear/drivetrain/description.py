@@ -79,6 +79,8 @@ REQUIRED = {"body": ("name", "inertia"), "coupling": ("name", "between", "stiffn
             "support": ("name", "body", "stiffness"),
             "mesh": ("name", "pinion", "gear", "teeth", "radii", "pressure_angle", "stiffness"),
             "engagement": ("name",)}
+MAX_TEETH = 100_000
+RADIUS_RANGE = (1e-6, 1e3)  # m: a base radius outside it is a typo (and spoils the eigen-solve)
 RATIO_TOLERANCE = 0.02  # base radii and teeth must give one ratio within 2 % (profile shift changes it a little)
 
 
@@ -121,7 +123,11 @@ def _number(where: str, field: str, raw, unit: str, allow_inf: bool = False) -> 
         except UnitError as err:
             raise ParameterError(f"{where}: {field} = {raw!r}: {err}") from None
     else:
-        value = float(raw)
+        try:
+            value = float(raw)
+        except OverflowError:
+            raise ParameterError(f"{where}: {field} = a {len(str(raw))}-digit integer is not allowed: must be finite "
+                                 f"({unit})") from None
     if not math.isfinite(value) and not (allow_inf and value == math.inf):
         raise ParameterError(f"{where}: {field} = {raw!r} is not allowed: must be finite ({unit})")
     return value
@@ -204,12 +210,18 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
             raise ParameterError(f"{where}: pinion and gear are both {p}: a mesh joins two bodies")
         teeth = e["teeth"]
         if not (isinstance(teeth, list) and len(teeth) == 2 and all(isinstance(z, int) and not isinstance(z, bool)
-                                                                      and z >= 1 for z in teeth)):
-            raise ParameterError(f"{where}: teeth = {teeth!r} must be two whole numbers >= 1, [pinion, gear]")
+                                                                      and 1 <= z <= MAX_TEETH for z in teeth)):
+            shown = repr(teeth) if len(repr(teeth)) < 80 else repr(teeth)[:76] + "...]"
+            raise ParameterError(f"{where}: teeth = {shown} must be two whole numbers >= 1 (at most {MAX_TEETH}), "
+                                 "[pinion, gear]")
         radii = e["radii"]
         if not (isinstance(radii, list) and len(radii) == 2):
             raise ParameterError(f"{where}: radii = {radii!r} must be two base radii, [pinion, gear] (m)")
         r_p, r_g = (_checked(where, "radii", _number(where, "radii", r, "m"), "positive", "m") for r in radii)
+        for r in (r_p, r_g):
+            if not RADIUS_RANGE[0] <= r <= RADIUS_RANGE[1]:
+                raise ParameterError(f"{where}: radii = {r:g} m is not allowed: a base radius is from "
+                                     f"{RADIUS_RANGE[0]:g} m to {RADIUS_RANGE[1]:g} m")
         if abs((r_g / r_p) / (teeth[1] / teeth[0]) - 1.0) > RATIO_TOLERANCE:
             raise ParameterError(f"{where}: the radii give a ratio {r_g / r_p:.4g} that the teeth {teeth[1]}/{teeth[0]} = "
                                  f"{teeth[1] / teeth[0]:.4g} do not (beyond {RATIO_TOLERANCE:.0%})")
@@ -286,22 +298,54 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
             mats[f] = full
         supports.append(Support(e["name"], b, mats["stiffness"], mats["damping"]))
 
+    motor = body_name("the description", "motor", data.get("motor"))
+    load = body_name("the description", "load", data.get("load"))
+    if motor == load:
+        raise ParameterError(f"the description: load = {load!r} is the motor too: the load brakes another body")
+    name = data.get("name", default_name)
+    if not isinstance(name, str):
+        raise ParameterError(f"the description: name = {name!r} must be a string")
+
     engagements = []
     for k, e in enumerate(tables["engagement"]):
         where = _where("engagement", e, k)
+        if any(other.name == e["name"] for other in engagements):
+            raise ParameterError(f"{where}: the name is already an engagement's; every engagement needs its own name")
         locks = e.get("locks", [])
         if not isinstance(locks, list):
             raise ParameterError(f"{where}: locks = {locks!r} must be a list of [a, b] pairs")
         idle = e.get("idle", [])
         if not isinstance(idle, list):
             raise ParameterError(f"{where}: idle = {idle!r} must be a list of body names")
-        engagements.append(Engagement(e["name"], tuple(Lock(*pair(where, "locks", x)) for x in locks),
-                                      tuple(body_name(where, "idle", x) for x in idle)))
+        pairs = [pair(where, "locks", x) for x in locks]
+        group = {b: b for b in bodies}
 
-    motor = body_name("the description", "motor", data.get("motor"))
-    load = body_name("the description", "load", data.get("load"))
-    name = data.get("name", default_name)
-    dt = Drivetrain(str(name), built, couplings, supports, meshes, engagements=engagements, motor=motor, load=load)
+        def root(b):
+            while group[b] != b:
+                b = group[b]
+            return b
+
+        followers = {}
+        for a, b in pairs:
+            if b in followers:
+                raise ParameterError(f"{where}: locks [{a}, {b}]: {b} already turns with {followers[b]}; lock each "
+                                     "body to one other")
+            if root(a) == root(b):
+                raise ParameterError(f"{where}: locks [{a}, {b}] closes a loop of locks: {b} already turns with {a}")
+            followers[b] = a
+            group[root(b)] = root(a)
+        idle_names = [body_name(where, "idle", x) for x in idle]
+        for x in idle_names:
+            if idle_names.count(x) > 1:
+                raise ParameterError(f"{where}: idle names {x} twice")
+            if x in (motor, load):
+                raise ParameterError(f"{where}: idle = {x!r} is the {'motor' if x == motor else 'load'}: it turns in "
+                                     "every engagement")
+            if any(x in p for p in pairs):
+                raise ParameterError(f"{where}: idle = {x!r} is also locked in this engagement")
+        engagements.append(Engagement(e["name"], tuple(Lock(a, b) for a, b in pairs), tuple(idle_names)))
+
+    dt = Drivetrain(name, built, couplings, supports, meshes, engagements=engagements, motor=motor, load=load)
     _check_connected(dt)
     for variant in [dt.engage(e.name) for e in dt.engagements] or [dt]:
         _check_stiff(variant)
@@ -319,7 +363,18 @@ def _check_stiff(dt: Drivetrain) -> None:
     K = K + G.T @ (k0[:, None] * G) if len(k0) else K
     m = np.asarray(assembly.mass_matrix(dt, lay))
     d = 1.0 / np.sqrt(m)
-    w, V = np.linalg.eigh(d[:, None] * K * d[None, :])  # M^-1/2 K M^-1/2: its null space is M^1/2 (K's)
+    scaled = d[:, None] * K * d[None, :]
+    if not np.isfinite(scaled).all():
+        raise ParameterError(f"drivetrain {dt.name!r}: its stiffness over its inertia is not finite: a value is out "
+                             "of range")
+    try:
+        w, V = np.linalg.eigh(scaled)
+        free = V[:, w < 1e-13 * max(w.max(), 1e-300)]
+        if free.shape[1] > 1:
+            np.linalg.svd(free, full_matrices=False)
+    except np.linalg.LinAlgError:
+        raise ParameterError(f"drivetrain {dt.name!r}: its stiffness over its inertia has no eigen-decomposition: "
+                             "a value is out of range") from None  # M^-1/2 K M^-1/2: its null space is M^1/2 (K's)
     # rounding leaves the null eigenvalues at ~eps |K/M|; a soft mode of a real train (a vehicle on its tyre,
     # omega^2 ~ 100) stands 1e9 above that
     free = V[:, w < 1e-13 * max(w.max(), 1e-300)]
