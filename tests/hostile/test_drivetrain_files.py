@@ -7,26 +7,11 @@ import pytest
 from jaxgear.drivetrain.description import from_dict, from_toml
 from jaxgear.params import ParameterError
 
-PAIR = {"name": "pair", "motor": "pinion", "load": "wheel",
-        "body": [{"name": "pinion", "inertia": 1e-4, "mass": 1.0, "axes": "xy"},
-                 {"name": "wheel", "inertia": 1e-3, "mass": 2.0, "axes": "xy"}],
-        "support": [{"name": "bp", "body": "pinion", "stiffness": [1e8, 2e8], "damping": 100.0},
-                    {"name": "bw", "body": "wheel", "stiffness": 1e8}],
-        "mesh": [{"name": "m", "pinion": "pinion", "gear": "wheel", "teeth": [20, 40], "radii": ["20 mm", "40 mm"],
-                  "pressure_angle": "20deg", "stiffness": 3e8}]}
+from test_drivetrain import PAIR, _with  # noqa: E402  (the one sound pair both files start from)
 
 # a shaft body "hub" coupled to the pinion, for couplings and engagements
 HUB = {"name": "hub", "inertia": 1e-4}
 SHAFT = {"name": "s", "between": ["hub", "pinion"], "stiffness": 1e4}
-
-
-def _with(table, k, **changes):
-    d = copy.deepcopy(PAIR)
-    if table is None:
-        d.update(changes)
-    else:
-        d[table][k].update(changes)
-    return d
 
 
 def _without(table, k, field):
