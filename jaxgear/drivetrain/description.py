@@ -354,36 +354,23 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
 
 def _check_stiff(dt: Drivetrain) -> None:
     """One rigid mode and no other: a coordinate with neither inertia nor stiffness is named, and how to mend it."""
-    from jaxgear.drivetrain import assembly
+    from jaxgear.drivetrain import assembly, modes
 
     lay = assembly.Layout(dt)
-    K, _ = (np.asarray(x) for x in assembly.linear_matrices(dt, lay))
-    G = np.asarray(assembly.mesh_gradients(dt, lay))
-    k0 = np.array([float(m.stiffness) for m in dt.meshes])
-    K = K + G.T @ (k0[:, None] * G) if len(k0) else K
-    m = np.asarray(assembly.mass_matrix(dt, lay))
-    d = 1.0 / np.sqrt(m)
-    scaled = d[:, None] * K * d[None, :]
-    if not np.isfinite(scaled).all():
-        raise ParameterError(f"drivetrain {dt.name!r}: its stiffness over its inertia is not finite: a value is out "
-                             "of range")
     try:
-        w, V = np.linalg.eigh(scaled)
+        w, V, m = modes.mass_scaled_modes(dt, lay)
+        # rounding leaves the null eigenvalues at ~eps |K/M|; a soft mode of a real train (a vehicle on its tyre,
+        # omega^2 ~ 100) stands 1e9 above that
         free = V[:, w < 1e-13 * max(w.max(), 1e-300)]
-        if free.shape[1] > 1:
-            np.linalg.svd(free, full_matrices=False)
+        if free.shape[1] <= 1:
+            return
+        rho = np.sqrt(m) * np.asarray(assembly.rigid_mode(dt, lay))
+        rho /= np.linalg.norm(rho)
+        other = free - np.outer(rho, rho @ free)  # the null directions beside the rigid rotation
+        u, _, _ = np.linalg.svd(other, full_matrices=False)
     except np.linalg.LinAlgError:
         raise ParameterError(f"drivetrain {dt.name!r}: its stiffness over its inertia has no eigen-decomposition: "
-                             "a value is out of range") from None  # M^-1/2 K M^-1/2: its null space is M^1/2 (K's)
-    # rounding leaves the null eigenvalues at ~eps |K/M|; a soft mode of a real train (a vehicle on its tyre,
-    # omega^2 ~ 100) stands 1e9 above that
-    free = V[:, w < 1e-13 * max(w.max(), 1e-300)]
-    if free.shape[1] <= 1:
-        return
-    rho = np.sqrt(m) * np.asarray(assembly.rigid_mode(dt, lay))
-    rho /= np.linalg.norm(rho)
-    other = free - np.outer(rho, rho @ free)  # the null directions beside the rigid rotation
-    u, sv, _ = np.linalg.svd(other, full_matrices=False)
+                             "a value is out of range") from None
     share = u[:, 0] ** 2  # each coordinate's share of the free motion's kinetic energy
     translation = np.array(["theta" not in c for c in lay.coordinates])
     share = np.where(translation, share * (1 + 1e-9), share)  # a tie names the translation

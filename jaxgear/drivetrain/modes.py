@@ -22,7 +22,27 @@ import numpy as np
 from jaxgear.drivetrain import assembly
 from jaxgear.drivetrain.components import Drivetrain
 
-__all__ = ["natural_frequencies", "resonance_speeds"]
+__all__ = ["mass_scaled_modes", "natural_frequencies", "resonance_speeds"]
+
+
+def mass_scaled_modes(dt: Drivetrain, lay: assembly.Layout | None = None):
+    """(omega^2 ascending, mass-weighted mode shapes V, the diagonal of M) of M^-1/2 K M^-1/2, K = K_L + sum k_0 G G^T.
+
+    Its null space is M^1/2 times K's: the rigid rotation, and any motion left without stiffness.
+    Raises `numpy.linalg.LinAlgError` (or gives non-finite values) only for matrices out of range."""
+    lay = lay or assembly.Layout(dt)
+    K, _ = (np.asarray(x) for x in assembly.linear_matrices(dt, lay))
+    G = np.asarray(assembly.mesh_gradients(dt, lay))
+    k0 = np.array([float(m.stiffness) for m in dt.meshes])
+    if len(k0):
+        K = K + G.T @ (k0[:, None] * G)
+    m = np.asarray(assembly.mass_matrix(dt, lay))
+    d = 1.0 / np.sqrt(m)
+    scaled = d[:, None] * K * d[None, :]
+    if not np.isfinite(scaled).all():
+        raise np.linalg.LinAlgError("M^-1/2 K M^-1/2 is not finite")
+    w2, V = np.linalg.eigh(scaled)
+    return w2, V, m
 
 
 def natural_frequencies(dt: Drivetrain, shares: int = 3) -> list[dict]:
@@ -31,14 +51,7 @@ def natural_frequencies(dt: Drivetrain, shares: int = 3) -> list[dict]:
     Returns [{"frequency_hz", "bodies": [(body, share of the kinetic energy), ...]}] (at most `shares` bodies,
     largest first)."""
     lay = assembly.Layout(dt)
-    K, _ = (np.asarray(x) for x in assembly.linear_matrices(dt, lay))
-    G = np.asarray(assembly.mesh_gradients(dt, lay))
-    k0 = np.array([float(m.stiffness) for m in dt.meshes])
-    if len(k0):
-        K = K + G.T @ (k0[:, None] * G)
-    m = np.asarray(assembly.mass_matrix(dt, lay))
-    d = 1.0 / np.sqrt(m)
-    w2, V = np.linalg.eigh(d[:, None] * K * d[None, :])
+    w2, V, _ = mass_scaled_modes(dt, lay)
     body_of = [c.partition(".")[0] for c in lay.coordinates]
     out = []
     for k in np.argsort(w2)[1:]:  # the first is the rigid rotation (the description check keeps it alone)
