@@ -31,6 +31,7 @@ run: venv
 bench: venv
 	$(BIN)/python -m pip install --quiet -r benchmarks/requirements.txt
 	$(BIN)/python benchmarks/flops.py --cpu
+	$(BIN)/python benchmarks/startup_bench.py
 	$(BIN)/python benchmarks/compare_bench.py
 	$(BIN)/python benchmarks/batch_width.py
 	$(BIN)/python benchmarks/simulate_cost.py

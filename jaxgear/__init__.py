@@ -9,34 +9,49 @@ The front door: the models, their parameters and every study, for any model::
 
 What importing does: it switches JAX to float64 (`jax_enable_x64`), which the physics needs
 (mesh deflections of ~1e-8 m sit beside r*theta terms of ~1e2 m, which float32 cannot
-resolve; docs/model.md, specification S0), and nothing else (in the `jaxgear` command's own process it also
-takes Ctrl-C from the first instant: `jaxgear.interrupt`). Placing work on devices is a separate, explicit
-step: the command line splits the host into one XLA device per core (`--devices N`); in
-Python call `jaxgear.placement.configure()` (one per core, or `configure(n)`) before JAX
-computes anything, or work runs on JAX's default device.
+resolve; docs/model.md, specification S0), and nothing else: the names below are loaded when first
+used (PEP 562), so that `import jaxgear` and the command line's `--version`, `--help` and refused
+mistakes do not wait for JAX (docs/performance.md, start-up). JAX not yet imported is told through its
+environment (``JAX_ENABLE_X64=1``, read when it loads), JAX already imported through its config; so every
+array of jaxgear's, and of a JAX imported after jaxgear, is float64 (in the `jaxgear` command's own process
+importing also takes Ctrl-C from the first instant: `jaxgear.interrupt`). Placing work on devices is a
+separate, explicit step: the command line splits the host into one XLA device per core (`--devices N`);
+in Python call `jaxgear.placement.configure()` (one per core, or `configure(n)`) before JAX computes
+anything, or work runs on JAX's default device.
 
 Layout: `params` -> `physics` -> `models` -> `integrate`, `placement` -> `analysis` ->
 `studies` -> `io`, `plot` -> `cli` (docs/architecture.md).
 """
 
+import importlib
+import os
+import sys
+
 from jaxgear.interrupt import take_early_interrupts
 
 take_early_interrupts()  # only in the jaxgear command's own process (see jaxgear.interrupt)
 
-import jax  # noqa: E402
+if "jax" in sys.modules:
+    sys.modules["jax"].config.update("jax_enable_x64", True)
+else:  # read by JAX's config when it is first imported, by whichever module imports it
+    os.environ["JAX_ENABLE_X64"] = "1"
 
-jax.config.update("jax_enable_x64", True)
-
-from jaxgear.models import GearPair, Model, TwoSpeed  # noqa: E402
-from jaxgear.models.gear_pair import GearPairParams  # noqa: E402
-from jaxgear.models.twospeed import assemble, static_equilibrium, vector_field  # noqa: E402
-from jaxgear.params import ParameterError, Params, ParameterSet, choice, harmonics, number  # noqa: E402
-from jaxgear.studies.exponents import lyapunov  # noqa: E402
-from jaxgear.studies.optimise import optimise  # noqa: E402
-from jaxgear.studies.sensitivity import sensitivity  # noqa: E402
-from jaxgear.studies.shift import shift  # noqa: E402
-from jaxgear.studies.simulation import Simulation, simulate  # noqa: E402
-from jaxgear.studies.sweep import bifurcation  # noqa: E402
+# public name -> the module that defines it (loaded on first use)
+_PUBLIC = {
+    "Model": "jaxgear.models", "TwoSpeed": "jaxgear.models", "GearPair": "jaxgear.models",
+    "GearPairParams": "jaxgear.models.gear_pair",
+    "assemble": "jaxgear.models.twospeed", "static_equilibrium": "jaxgear.models.twospeed",
+    "vector_field": "jaxgear.models.twospeed",
+    "ParameterError": "jaxgear.errors",
+    "Params": "jaxgear.params", "ParameterSet": "jaxgear.params", "choice": "jaxgear.params",
+    "harmonics": "jaxgear.params", "number": "jaxgear.params",
+    "lyapunov": "jaxgear.studies.exponents", "optimise": "jaxgear.studies.optimise",
+    "sensitivity": "jaxgear.studies.sensitivity", "shift": "jaxgear.studies.shift",
+    "Simulation": "jaxgear.studies.simulation", "simulate": "jaxgear.studies.simulation",
+    "bifurcation": "jaxgear.studies.sweep",
+}
+_SUBPACKAGES = ("analysis", "cli", "drivetrain", "errors", "integrate", "interrupt", "io", "models", "params",
+                "physics", "placement", "plot", "progress", "studies", "units")
 
 __all__ = [
     "Model", "TwoSpeed", "GearPair", "Params", "GearPairParams", "ParameterSet", "ParameterError",
@@ -44,3 +59,18 @@ __all__ = [
     "Simulation", "simulate", "bifurcation", "lyapunov", "sensitivity", "optimise", "shift",
 ]
 __version__ = "0.2.0"  # the source tree's; installed, jaxgear.io.provenance.version() reads the metadata
+
+
+def __getattr__(name: str):
+    if name in _PUBLIC:
+        value = getattr(importlib.import_module(_PUBLIC[name]), name)
+    elif name in _SUBPACKAGES:
+        value = importlib.import_module(f"jaxgear.{name}")
+    else:
+        raise AttributeError(f"module 'jaxgear' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__) | set(_SUBPACKAGES))

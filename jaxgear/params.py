@@ -25,14 +25,11 @@ from typing import Any
 import equinox as eqx
 import numpy as np
 
+from jaxgear.errors import ParameterError
 from jaxgear.units import UnitError, split_quantity, to_si
 
 __all__ = ["Params", "ParameterSet", "ParameterError", "FIELD_INFO", "field_info", "number", "choice",
            "harmonics", "attribute_value", "check_integer"]
-
-
-class ParameterError(ValueError):
-    """A user-supplied parameter is unknown, malformed or out of its allowed range."""
 
 
 # Allowed ranges: (test, human-readable description).

@@ -24,7 +24,7 @@ import typer
 from jaxgear.cli.options import (ConfigOpt, GearOpt, ModelOpt, OutOpt, OverwriteOpt, PlotOpt, SetOpt, StepsOpt,
                                  check_image, load_model, parse_axis)
 from jaxgear.cli.results import EXIT_FAILED, FIG, NC, leader, model_file, progress_shown, writing
-from jaxgear.params import ParameterError
+from jaxgear.errors import ParameterError
 
 __all__ = ["basins_command", "fractions_command", "parse_slice", "parse_box"]
 

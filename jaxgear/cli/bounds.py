@@ -24,15 +24,17 @@ A speed so low that one forcing period would take more than `MAX_STEPS_PER_PERIO
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from jaxgear.models import Model
-from jaxgear.models.base import MAX_STEPS_PER_PERIOD
-from jaxgear.params import ParameterError
+from jaxgear.errors import ParameterError
 from jaxgear.placement.memory import check_work
 
-__all__ = ["MAX_STEPS_PER_PERIOD", "MAX_MEMBERS", "check_speeds", "check_axes", "band_steps", "check_sensitivity",
+if TYPE_CHECKING:  # the models load JAX: not needed to refuse a mistake in the options
+    from jaxgear.models import Model
+
+__all__ = ["MAX_MEMBERS", "check_speeds", "check_axes", "band_steps", "check_sensitivity",
            "check_optimise", "check_continuation"]
 
 MAX_MEMBERS = 4096  # an ensemble slope's standard error falls as 1/sqrt(members): 4096 gives 1.6 % of one member's

@@ -15,6 +15,7 @@ share (exit codes, outputs, figures, failed points, progress).
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import sys
@@ -28,9 +29,7 @@ from jaxgear import progress as reporting
 from jaxgear.cli.results import EXIT_CODES, EXIT_INTERRUPTED, EXIT_UNWRITTEN, EXIT_USAGE
 from jaxgear.io.files import OutputError, release_all, written
 from jaxgear.io.provenance import set_command_line, version
-from jaxgear.params import ParameterError
-from jaxgear.models.contract import first_line, user_error
-from jaxgear.placement.devices import WaitError
+from jaxgear.errors import ParameterError, WaitError
 
 EPILOG = ("Exit codes: " + "; ".join(f"{code} {text}" for code, text in EXIT_CODES.items())
           + ". An existing output is replaced only with --overwrite.")
@@ -63,25 +62,48 @@ def setup(
     wait_timeout: Optional[float] = typer.Option(None, "--wait-timeout", help="Distributed: seconds to wait for the other processes, to join (default 300) and at each gather (default a day)."),
     no_cache: bool = typer.Option(False, "--no-cache", help="Compile every program anew: no persistent compilation cache (also JAXGEAR_CACHE=0). By default compiled programs are kept per CPU in ~/.cache/jaxgear/xla (JAXGEAR_CACHE_DIR to move it)."),
 ):
-    """Placement of the work, before any command computes (see docs/performance.md)."""
-    from jaxgear import placement
-
+    """jaxgear's own options: the placement they ask for is made as the command starts (`_place`)."""
     reporting.quiet(quiet)
+    if wait_timeout is not None and not (distributed or coordinator is not None or num_processes is not None
+                                         or process_id is not None):
+        raise ParameterError("--wait-timeout is for a distributed run: give it with --distributed or --coordinator")
+    _placement.clear()
+    _placement.update(devices=devices, distributed=distributed, coordinator=coordinator,
+                      num_processes=num_processes, process_id=process_id, wait_timeout=wait_timeout, no_cache=no_cache)
+
+
+# The options of `setup`, applied by `_place` when the command starts, after its own options are parsed: a usage
+# mistake or `--help` answers without loading JAX (docs/performance.md, start-up).
+_placement: dict = {}
+
+
+def _place() -> None:
+    """Split the host into devices, join a distributed run, switch the compilation cache: `setup`'s options."""
+    from jaxgear import placement
+    from jaxgear.placement import compile_cache
     from jaxgear.placement import devices as placement_devices
 
-    placement.configure(devices, strict=devices is not None or "JAXGEAR_DEVICES" in os.environ)
-    if distributed or coordinator is not None or num_processes is not None or process_id is not None:
-        placement.initialize(coordinator, num_processes, process_id, timeout=wait_timeout)
+    o = _placement
+    placement.configure(o["devices"], strict=o["devices"] is not None or "JAXGEAR_DEVICES" in os.environ)
+    if o["distributed"] or any(o[k] is not None for k in ("coordinator", "num_processes", "process_id")):
+        placement.initialize(o["coordinator"], o["num_processes"], o["process_id"], timeout=o["wait_timeout"])
         if not placement_devices.is_leader():  # process 0 reports and writes the files; the others compute
             sys.stdout = open(os.devnull, "w")
-    elif wait_timeout is not None:
-        raise ParameterError("--wait-timeout is for a distributed run: give it with --distributed or --coordinator")
-    from jaxgear.placement import compile_cache
-
-    if no_cache:
+    if o["no_cache"]:
         compile_cache.disable()
     else:  # after the placement: its probe compiles, which starts the XLA backend
         compile_cache.enable()
+
+
+def _placed(function):
+    """The command `function`, placing the work first (typer reads the signature of `function` itself)."""
+
+    @functools.wraps(function)
+    def command(*args, **kwargs):
+        _place()
+        return function(*args, **kwargs)
+
+    return command
 
 
 from jaxgear.cli import gradients, point, sweeps, transmission  # noqa: E402  (one module per group of commands)
@@ -95,7 +117,7 @@ for _name, _command_function in (
         ("optimise", gradients.optimise_command), ("shift", transmission.shift_command),
         ("accelerations", transmission.accelerations_command), ("describe", describe_command),
         ("basins", basins_command), ("fractions", fractions_command)):
-    app.command(_name)(_command_function)
+    app.command(_name)(_placed(_command_function))
 
 
 def _kept() -> str:
@@ -204,12 +226,16 @@ def _command(argv: list[str] | None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_USAGE
     except SystemExit as e:  # sys.exit() inside a user's model while a command runs: theirs
+        from jaxgear.models.contract import user_error
+
         where = user_error(e)
         if where is None:
             raise
         print(f"error: in your model, {where}", file=sys.stderr)
         return EXIT_USAGE
     except Exception as e:
+        from jaxgear.models.contract import user_error
+
         where = user_error(e)  # raised inside the user's own model file: theirs, at its line
         if where is not None:
             print(f"error: in your model, {where}", file=sys.stderr)
@@ -228,6 +254,8 @@ def _other_error(e: Exception) -> int:
         return EXIT_USAGE
     if os.environ.get("JAXGEAR_TRACEBACK"):  # a bug, not the user's mistake: still one line unless asked
         raise e
+    from jaxgear.models.contract import first_line
+
     message = first_line(e)
     print(f"error: internal error {type(e).__name__}: {message} (please report it; JAXGEAR_TRACEBACK=1 shows "
           "the traceback)", file=sys.stderr)

@@ -16,7 +16,7 @@ import typer
 
 from jaxgear.cli.options import ConfigOpt, OverwriteOpt, SetOpt, check_image, is_description, load_params
 from jaxgear.io.files import check_outputs, lock
-from jaxgear.params import ParameterError
+from jaxgear.errors import ParameterError
 
 __all__ = ["describe_command"]
 

@@ -12,7 +12,7 @@ from jaxgear.cli.options import (ConfigOpt, GearOpt, ModelOpt, OverwriteOpt, Set
 from jaxgear.cli.bounds import check_optimise, check_sensitivity
 from jaxgear.cli.results import (EXIT_FAILED, FIG, JSON, draw, leader, model_file, progress_shown, speeds_of, writing,
                                  physical_text)
-from jaxgear.params import ParameterError
+from jaxgear.errors import ParameterError
 
 
 def sensitivity_command(

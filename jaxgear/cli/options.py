@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 import typer
 
 from jaxgear.cli.bounds import check_speeds
-from jaxgear.models.contract import check_class, check_contract, user_error
-from jaxgear.models import Model, as_model, get_model
-from jaxgear.params import ParameterError, ParameterSet
+from jaxgear.errors import ParameterError
+
+if TYPE_CHECKING:  # the models load JAX, when a command first needs its model (not for --help or a usage mistake)
+    from jaxgear.models import Model
+    from jaxgear.params import ParameterSet
 
 __all__ = ["is_description", "model_class", "load_params", "load_model", "parse_axis", "parse_sets", "check_image"]
 
@@ -42,6 +44,9 @@ def is_description(model) -> bool:
 def model_class(model: str | type[Model]) -> type[Model]:
     """`get_model`, a description's model class (`jaxgear.drivetrain.model`), or a one-line error; an error raised
     inside a model file of the user's is told at its file and line."""
+    from jaxgear.models import get_model
+    from jaxgear.models.contract import check_class, user_error
+
     if is_description(model):
         from jaxgear.drivetrain.model import model_class as described
 
@@ -59,6 +64,8 @@ def model_class(model: str | type[Model]) -> type[Model]:
 
 def load_params(model: str | type[Model], config: Optional[Path], sets: list[str]) -> ParameterSet:
     """The model's parameters: its defaults, then the TOML file `config`, then the `--set name=value` overrides."""
+    from jaxgear.models import as_model
+
     cls = model_class(model)
     base = as_model(None, model=cls).params
     if config is not None:
@@ -70,6 +77,9 @@ def load_params(model: str | type[Model], config: Optional[Path], sets: list[str
 def load_model(model: str, config: Optional[Path], sets: list[str], *, gear: int | None = None,
                rpm=None) -> Model:
     """The model `model` (a name or file.py:Class) with its parameters (`load_params`), gear and speed."""
+    from jaxgear.models import as_model
+    from jaxgear.models.contract import check_contract
+
     cls = model_class(model)
     m = as_model(load_params(cls, config, sets), model=cls)
     changes = {}

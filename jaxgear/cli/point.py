@@ -12,7 +12,7 @@ from jaxgear.cli.options import (ConfigOpt, GearOpt, ModelOpt, OutOpt, Overwrite
                                  StepsOpt, TransientOpt, check_image, load_model, load_params)
 from jaxgear.cli.results import EXIT_FAILED, FIG, NC, draw, model_file, working, writing, physical_text
 from jaxgear.io.files import check_outputs, lock, write_atomic
-from jaxgear.params import ParameterError
+from jaxgear.errors import ParameterError
 
 
 def params(config: Optional[Path] = ConfigOpt, set_: list[str] = SetOpt, toml: Optional[Path] = typer.Option(

@@ -13,8 +13,7 @@ from jaxgear.cli.options import (MAX_AXIS_POINTS, ConfigOpt, GearOpt, ModelOpt, 
                                  check_image, load_model, parse_axis)
 from jaxgear.cli.bounds import check_axes, check_continuation, check_speeds
 from jaxgear.cli.results import FIG, NC, draw, failed, leader, model_file, progress_shown, speeds_of, writing
-from jaxgear.models.base import check_distinct
-from jaxgear.params import ParameterError
+from jaxgear.errors import ParameterError
 from jaxgear.placement.memory import check_fits
 
 
@@ -201,6 +200,7 @@ def chaos_map(
     --chunk says), each stored as it finishes, with a progress bar; --resume continues a killed run.
     """
     from jaxgear.io.store import run_chunked
+    from jaxgear.models.base import check_distinct
     from jaxgear.studies.sweep import bifurcation as sweep
 
     m = load_model(model, config, set_, gear=gear)

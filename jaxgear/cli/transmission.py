@@ -9,7 +9,7 @@ import typer
 
 from jaxgear.cli.options import ConfigOpt, OutOpt, OverwriteOpt, SetOpt, check_image, load_params, parse_axis
 from jaxgear.cli.results import EXIT_FAILED, FIG, NC, draw, failed, working, writing
-from jaxgear.params import ParameterError
+from jaxgear.errors import ParameterError
 
 
 def shift_command(

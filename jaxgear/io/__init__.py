@@ -6,10 +6,21 @@
 * `provenance`: the version, command line and time every result file carries.
 
 (Progress on the terminal is `jaxgear.progress`, used by the studies below this layer too.)
+The names below load their module (xarray, netCDF) when first used: the command line reads `files` and
+`provenance` before any work, and those import neither.
 """
 
-from jaxgear.io.datasets import shift_dataset, simulation_dataset
-from jaxgear.io.jsonfile import plain, write_json
-from jaxgear.io.netcdf import read_netcdf, write_netcdf
+import importlib
+
+_PUBLIC = {"simulation_dataset": "datasets", "shift_dataset": "datasets", "write_netcdf": "netcdf",
+           "read_netcdf": "netcdf", "write_json": "jsonfile", "plain": "jsonfile"}
 
 __all__ = ["simulation_dataset", "shift_dataset", "write_netcdf", "read_netcdf", "write_json", "plain"]
+
+
+def __getattr__(name: str):
+    if name not in _PUBLIC:
+        raise AttributeError(f"module 'jaxgear.io' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"jaxgear.io.{_PUBLIC[name]}"), name)
+    globals()[name] = value
+    return value

@@ -27,7 +27,7 @@ import tempfile
 from pathlib import Path
 from typing import Callable, Iterable
 
-from jaxgear.params import ParameterError
+from jaxgear.errors import ParameterError
 
 __all__ = ["OutputError", "check_outputs", "write_atomic", "lock", "written", "release_all", "process_alive",
            "OUTPUT_SUFFIXES"]

@@ -34,14 +34,10 @@ from concurrent.futures import ThreadPoolExecutor
 import jax
 import numpy as np
 
-from jaxgear.params import ParameterError
+from jaxgear.errors import ParameterError, WaitError
 from jaxgear.placement import memory
 
 __all__ = ["configure", "initialize", "count", "count_for", "map_blocks", "balance", "agree", "is_leader"]
-
-class WaitError(RuntimeError):
-    """The other processes of a distributed run did not come within the timeout."""
-
 
 # How long a process waits at a barrier for the others (s): a process that finishes its share early
 # waits there for the slowest, which on a long map can be hours.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from jaxgear.params import ParameterError
+from jaxgear.errors import ParameterError
 
 __all__ = ["available_bytes", "check_fits", "check_work", "code_mappings", "release_compiled_code", "FRACTION",
            "MAX_STEPS", "MAPPINGS_FRACTION"]
