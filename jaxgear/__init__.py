@@ -11,9 +11,10 @@ What importing does: it switches JAX to float64 (`jax_enable_x64`), which the ph
 (mesh deflections of ~1e-8 m sit beside r*theta terms of ~1e2 m, which float32 cannot
 resolve; docs/model.md, specification S0), and nothing else: the names below are loaded when first
 used (PEP 562), so that `import jaxgear` and the command line's `--version`, `--help` and refused
-mistakes do not wait for JAX (docs/performance.md, start-up). JAX not yet imported is told through its
-environment (``JAX_ENABLE_X64=1``, read when it loads), JAX already imported through its config; so every
-array of jaxgear's, and of a JAX imported after jaxgear, is float64 (in the `jaxgear` command's own process
+mistakes do not wait for JAX (docs/performance.md, start-up). JAX already imported is switched at once;
+JAX not yet imported is switched the moment it is (a one-time import hook, `_Float64WhenImported`), by
+whichever module imports it, in this process only. So every array of jaxgear's, and of a JAX imported
+after jaxgear, is float64 (in the `jaxgear` command's own process
 importing also takes Ctrl-C from the first instant: `jaxgear.interrupt`). Placing work on devices is a
 separate, explicit step: the command line splits the host into one XLA device per core (`--devices N`);
 in Python call `jaxgear.placement.configure()` (one per core, or `configure(n)`) before JAX computes
@@ -24,17 +25,39 @@ Layout: `params` -> `physics` -> `models` -> `integrate`, `placement` -> `analys
 """
 
 import importlib
-import os
+import importlib.abc
+import importlib.util
 import sys
 
 from jaxgear.interrupt import take_early_interrupts
 
 take_early_interrupts()  # only in the jaxgear command's own process (see jaxgear.interrupt)
 
+
+class _Float64WhenImported(importlib.abc.MetaPathFinder):
+    """Finds `jax` as the other finders do, and switches it to float64 as soon as its package has run (once)."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name != "jax":
+            return None
+        sys.meta_path.remove(self)  # from here on JAX is found as if this hook never was
+        spec = importlib.util.find_spec("jax")
+        if spec is None or spec.loader is None:
+            return spec
+        run = spec.loader.exec_module
+
+        def exec_module(module):
+            run(module)
+            module.config.update("jax_enable_x64", True)
+
+        spec.loader.exec_module = exec_module
+        return spec
+
+
 if "jax" in sys.modules:
     sys.modules["jax"].config.update("jax_enable_x64", True)
-else:  # read by JAX's config when it is first imported, by whichever module imports it
-    os.environ["JAX_ENABLE_X64"] = "1"
+elif not any(isinstance(f, _Float64WhenImported) for f in sys.meta_path):
+    sys.meta_path.insert(0, _Float64WhenImported())
 
 # public name -> the module that defines it (loaded on first use)
 _PUBLIC = {

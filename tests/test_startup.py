@@ -2,6 +2,7 @@
 loads nothing heavy and still makes every JAX array float64 (docs/performance.md, start-up)."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -71,13 +72,23 @@ def test_importing_jaxgear_loads_no_jax_and_every_array_is_float64():
     code = "import jax, jaxgear, jax.numpy as jnp; print(jnp.ones(1).dtype, jaxgear.TwoSpeed.__name__)"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.stdout.split() == ["float64", "TwoSpeed"], done.stdout + done.stderr
+    # in this process only: a child that does not import jaxgear keeps JAX's default, the environment untouched
+    code = ("import os, subprocess, sys, jaxgear; child = 'import jax.numpy as j; print(j.ones(1).dtype)'; "
+            "print(subprocess.run([sys.executable, '-c', child], capture_output=True, text=True).stdout.strip(), "
+            "os.environ.get('JAX_ENABLE_X64'))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                          env={k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"})
+    assert done.stdout.split() == ["float32", "None"], done.stdout + done.stderr
 
 
 def test_the_front_door_names_load_on_first_use():
     code = ("import jaxgear; wrong = [n for n in jaxgear.__all__ if getattr(jaxgear, n).__name__ != n]; "
-            "print(len(jaxgear.__all__), wrong, jaxgear.placement.configure.__module__, jaxgear.io.write_netcdf.__name__)")
+            "print(len(jaxgear.__all__), wrong, jaxgear.placement.configure.__module__, jaxgear.io.write_netcdf.__name__, "
+            "jaxgear.studies.sweep.__name__, jaxgear.io.netcdf.__name__, jaxgear.placement.memory.__name__, "
+            "[n for p in (jaxgear.io, jaxgear.placement) for n in p.__all__ if n not in dir(p)])")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert done.stdout.split() == ["20", "[]", "jaxgear.placement.devices", "write_netcdf"], done.stdout + done.stderr
+    assert done.stdout.split() == ["20", "[]", "jaxgear.placement.devices", "write_netcdf", "jaxgear.studies.sweep",
+                                   "jaxgear.io.netcdf", "jaxgear.placement.memory", "[]"], done.stdout + done.stderr
     done = subprocess.run([sys.executable, "-c", "import jaxgear; jaxgear.no_such_name"], capture_output=True,
                           text=True, timeout=120)
     assert "module 'jaxgear' has no attribute 'no_such_name'" in done.stderr

@@ -18,7 +18,7 @@ compile. The counts are upper bounds of what the command may do, not estimates o
   parameter); the period-doubled branch (`--doubled-out`) counts again at twice the period, the
   brute-force sweep beneath it (`--sweep-points`) both directions.
 
-A speed so low that one forcing period would take more than `MAX_STEPS_PER_PERIOD` steps
+A speed so low that one forcing period would take more than `jaxgear.models.base.MAX_STEPS_PER_PERIOD` steps
 (1e-300 rpm overflows the count) is refused by `--rpm` and its value, not by the derived count.
 """
 
@@ -41,7 +41,7 @@ MAX_MEMBERS = 4096  # an ensemble slope's standard error falls as 1/sqrt(members
 
 
 def check_speeds(m: Model, speeds, option: str = "--rpm") -> None:
-    """Refuse, by `option` and its value, a speed whose forcing period would take more than MAX_STEPS_PER_PERIOD steps
+    """Refuse, by `option` and its value, a speed whose forcing period would take more than `MAX_STEPS_PER_PERIOD` steps
     (the model's own rule, `Model.check_steps`, said in the option's words)."""
     if m.speed_axis is None or speeds is None:
         return

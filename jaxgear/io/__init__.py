@@ -18,9 +18,19 @@ _PUBLIC = {"simulation_dataset": "datasets", "shift_dataset": "datasets", "write
 __all__ = ["simulation_dataset", "shift_dataset", "write_netcdf", "read_netcdf", "write_json", "plain"]
 
 
+_MODULES = ("datasets", "files", "jsonfile", "netcdf", "provenance", "stamp", "store")
+
+
 def __getattr__(name: str):
-    if name not in _PUBLIC:
+    if name in _PUBLIC:
+        value = getattr(importlib.import_module(f"jaxgear.io.{_PUBLIC[name]}"), name)
+    elif name in _MODULES:
+        value = importlib.import_module(f"jaxgear.io.{name}")
+    else:
         raise AttributeError(f"module 'jaxgear.io' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"jaxgear.io.{_PUBLIC[name]}"), name)
     globals()[name] = value
     return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__) | set(_MODULES))

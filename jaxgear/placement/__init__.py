@@ -5,12 +5,22 @@ command line does it for you from `--devices`, default one per core); `initializ
 multi-process run over JAX's distributed runtime. Both load `devices` (and JAX) when first used.
 """
 
+import importlib
+
 __all__ = ["configure", "initialize"]
+_MODULES = ("compile_cache", "devices", "layout", "memory")
 
 
 def __getattr__(name: str):
-    if name not in __all__:
+    if name in __all__:
+        value = getattr(importlib.import_module("jaxgear.placement.devices"), name)
+    elif name in _MODULES:
+        value = importlib.import_module(f"jaxgear.placement.{name}")
+    else:
         raise AttributeError(f"module 'jaxgear.placement' has no attribute {name!r}")
-    from jaxgear.placement import devices
+    globals()[name] = value
+    return value
 
-    return getattr(devices, name)
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__) | set(_MODULES))
