@@ -167,6 +167,7 @@ def test_a_mistake_in_a_described_models_options_is_one_line(tmp_path, capsys):
     (OWN, {"mesh.stage_1.tvms_harmonics": [[0.02, -0.01]], "mesh.stage_2.ste_harmonics": [[3e-6, 1e-6], [1e-6, 0.0]],
            "mesh.stage_1.ste_phase": 0.4, "mesh.stage_2.tvms_phase": -0.3, "deadzone": "smooth"},
      ("rpm", "support.bearing_wheel_1.stiffness_y", "mesh.stage_2.backlash", "coupling.output_shaft.damping")),
+    ("planetary", {}, ("rpm", "support.pin_2.stiffness_y", "coupling.ring_mount.stiffness")),
 ])
 def test_the_described_lane_form_is_the_point_vector_field(source, values, swept):
     from jaxgear.integrate import lanes
@@ -224,7 +225,7 @@ def test_the_described_lane_dependence_declarations_hold_for_every_parameter():
     assert kinds["body.wheel_1.inertia"] == kinds["mesh.stage_1.helix_angle"] == "general"
 
 
-@pytest.mark.parametrize("name, rpm", [("spur_pair", 3000.0), ("three_stage", 1500.0)])
+@pytest.mark.parametrize("name, rpm", [("spur_pair", 3000.0), ("three_stage", 1500.0), ("planetary", 3000.0)])
 def test_the_shipped_gearboxes_run(name, rpm):
     """Each shipped example simulates at its defaults (quick settings): finite, on the loaded flank, as described."""
     m = load(name, rpm=rpm)

@@ -455,7 +455,10 @@ def test_the_three_stage_reducer_turns_at_its_tooth_ratio_and_its_resonance_spee
     assert all(abs(sum(s for _, s in f["bodies"])) <= 1.0 + 1e-12 for f in freqs)
     found = modes.resonance_speeds(dt, (500.0, 3000.0), orders=(1, 2))
     want = 0
-    for f in freqs:
+    distinct = [f for k, f in enumerate(freqs)  # a degenerate pair (x and y alike) is one resonance, listed once
+                if k == 0 or f["frequency_hz"] - freqs[k - 1]["frequency_hz"] > 1e-9 * f["frequency_hz"]]
+    assert len(distinct) < len(freqs)
+    for f in distinct:
         for m in dt.meshes:
             per_rpm = m.pinion_teeth * abs(rho[lay.rotation[m.pinion]]) / 60.0
             want += sum(500.0 <= f["frequency_hz"] / (h * per_rpm) <= 3000.0 for h in (1, 2))
@@ -465,3 +468,53 @@ def test_the_three_stage_reducer_turns_at_its_tooth_ratio_and_its_resonance_spee
         excitation_hz = r["order"] * m.pinion_teeth * abs(rho[lay.rotation[m.pinion]]) * r["rpm"] / 60.0
         assert excitation_hz == pytest.approx(r["frequency_hz"], rel=1e-12) and 500.0 <= r["rpm"] <= 3000.0
     assert [r["rpm"] for r in found] == sorted(r["rpm"] for r in found)
+
+
+def _planetary(damped=True, excited=True):
+    """The shipped planetary stage, its damping and excitation kept or set to zero."""
+    import tomllib
+
+    from jaxgear.drivetrain import GEARBOXES
+
+    data = tomllib.loads((GEARBOXES / "planetary.toml").read_text())
+    for table in ("coupling", "support", "mesh"):
+        for entry in data[table]:
+            if not damped:
+                entry.pop("damping", None)
+                entry.pop("damping_ratio", None)
+            if not excited and table == "mesh":
+                entry.update(tvms_ratio=float("inf"), ste_amplitude=0.0)
+    return from_dict(data)
+
+
+@pytest.mark.parametrize("seed", [3, 11])
+def test_a_planetary_stage_keeps_newtons_third_law_conserves_energy_and_balances_power(seed):
+    """The planetary stage's ring meshes (internal teeth) and pins (bearings to the carrier) under the same laws as
+    any train: Q = -F G with -F n on the planet, +F n on the ring and the ring's torque of the planet's sense;
+    dH/dt = 0 without damping and excitation at states across the gap; dH/dt = the power with both."""
+    from jaxgear.drivetrain import dynamics
+
+    dt = _planetary(damped=False, excited=False)
+    lay = A.Layout(dt)
+    G = np.asarray(A.mesh_gradients(dt, lay))
+    for j, m in enumerate(dt.meshes):
+        n = np.asarray(m.line_of_action())
+        Q = -G[j]
+        for body, sign in ((m.pinion, -1.0), (m.gear, 1.0)):
+            for a in dt.body(body).axes:
+                assert Q[lay.translation[(body, a)]] == pytest.approx(sign * n["xyz".index(a)], abs=1e-15)
+        assert Q[lay.rotation[m.gear]] == pytest.approx((1.0 if m.internal else -1.0) * m.side * float(m.gear_radius),
+                                                        rel=1e-14)
+    a = dynamics.assemble(dt, 3000.0, 100.0)
+    y = _random_state(dt, lay, seed)
+    f = np.asarray(dynamics.vector_field(0.0, y, a))
+    n = lay.n
+    scale = np.abs(y[n:] * np.asarray(a.mass) * f[n:]).sum() + abs(float(np.asarray(a.external_force) @ y[n:]))
+    assert abs(_dH_dt(0.0, y, a)) <= 1e-9 * scale
+    dt = _planetary()
+    a = dynamics.assemble(dt, 2500.0, 100.0)
+    t = 1e-3 * seed
+    got, want = _dH_dt(t, y, a), float(dynamics.power(t, y, a))
+    f = np.asarray(dynamics.vector_field(t, y, a))
+    scale = np.abs(y[n:] * np.asarray(a.mass) * f[n:]).sum() + abs(want)
+    assert abs(got - want) <= 1e-9 * scale

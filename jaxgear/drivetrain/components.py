@@ -14,12 +14,16 @@ the translations each body declares (m), in the order of its `axes`.
   moves on its supports in those directions.
 * `Coupling`: a torsional spring-damper between two bodies' rotations (shafts, the tyre):
   torque K (theta_a - theta_b) + C (thetadot_a - thetadot_b), -T on a, +T on b (N m/rad, N m s/rad).
-  Couplings between the same bodies add (springs in parallel).
+  Couplings between the same bodies add (springs in parallel). With b = `GROUND` it holds a's rotation
+  to the housing (a planetary stage's ring): torque K theta_a + C thetadot_a.
 * `Support`: a bearing of one body to the ground: 3 x 3 stiffness and damping over (x, y, z)
-  (N/m, N s/m); given as one number (isotropic), three (per axis) or nine (a full matrix).
+  (N/m, N s/m); given as one number (isotropic), three (per axis) or nine (a full matrix). With a
+  `carrier`, the bearing holds the body to that body's point at (`radius`, `angle`) instead (a planet
+  on its pin): the deflection is u_b - (u_c + r theta_c (-sin(psi), cos(psi), 0)).
 * `Mesh`: two gear bodies in contact along a line of action (spur for helix angle 0). With base
   radii r_p, r_g, normal pressure angle phi, helix angle beta, `side` s = +-1 (which flank of the
-  line of action the drive side is, in the common positive sense) and `hand` h = +-1:
+  line of action the drive side is, in the common positive sense) and `hand` h = +-1, the line of
+  centres from the pinion to the gear along +x:
 
       n = (sin(phi) cos(beta), s cos(phi) cos(beta), h sin(beta)),
       x_m = n . (u_p - u_g) + s (r_p theta_p + r_g theta_g) cos(beta) - e(t),
@@ -27,7 +31,13 @@ the translations each body declares (m), in the order of its `axes`.
   the rule of docs/model.md (specification S2.1): the mesh force F enters as Q = -F G with
   G = dx_m/dq, which is Newton's third law at the contact (-F n on the pinion, +F n on the
   gear) and conserves energy. The paper's gear-ratio stages are s = +1, its final drive s = -1,
-  both h = +1.
+  both h = +1. A line of centres at `angle` psi (from +x towards +y) turns n's x-y part by psi. An
+  `internal` gear (a ring, the pinion inside it) has both base circles on one side of the line of
+  action, so that n = R(psi) (sin(phi) cos(beta), -s cos(phi) cos(beta), h sin(beta)) and
+  x_m = n . (u_p - u_g) + s (r_p theta_p - r_g theta_g) cos(beta) - e(t), psi the direction from the
+  pinion's centre to the ring's. A planetary stage in these terms is Lin and Parker's (1999) model:
+  the translations in the frame that turns with the carrier, its gyroscopic and centripetal terms
+  left out.
 * `Lock`: an engagement joins two bodies' rotations (a synchronizer's sleeve locked to its
   pinion): they become one rotation with the summed inertia.
 """
@@ -39,9 +49,11 @@ import jax.numpy as jnp
 
 from jaxgear.params import ParameterError
 
-__all__ = ["disc_mass", "RoadLoad", "Body", "Coupling", "Support", "Mesh", "Lock", "Engagement", "Drivetrain", "AXES"]
+__all__ = ["disc_mass", "RoadLoad", "Body", "Coupling", "Support", "Mesh", "Lock", "Engagement", "Drivetrain", "AXES",
+           "GROUND"]
 
 AXES = "xyz"
+GROUND = "ground"  # the housing: a coupling to it holds a body's rotation
 
 
 def _leaf(value, shape=()):
@@ -101,17 +113,24 @@ class Coupling(eqx.Module):
 
 
 class Support(eqx.Module):
-    """A bearing of `body` to the ground: 3 x 3 stiffness and damping over (x, y, z)."""
+    """A bearing of `body` to the ground, or to body `carrier`'s point at (`radius`, `angle`): 3 x 3 stiffness and
+    damping over (x, y, z)."""
 
     name: str = eqx.field(static=True)
     body: str = eqx.field(static=True)
     stiffness: jnp.ndarray  # N/m, (3, 3)
     damping: jnp.ndarray  # N s/m, (3, 3)
+    carrier: str | None = eqx.field(static=True)
+    radius: jnp.ndarray  # m: the pin's distance from the carrier's axis (0 without a carrier)
+    angle: jnp.ndarray  # rad: the pin's angle about it, from +x towards +y
 
-    def __init__(self, name: str, body: str, stiffness, damping=0.0):
+    def __init__(self, name: str, body: str, stiffness, damping=0.0, carrier: str | None = None, radius=0.0,
+                 angle=0.0):
         self.name, self.body = name, body
         self.stiffness = _matrix(stiffness)
         self.damping = _matrix(damping)
+        self.carrier = carrier
+        self.radius, self.angle = _leaf(radius), _leaf(angle)
 
 
 class Mesh(eqx.Module):
@@ -125,6 +144,7 @@ class Mesh(eqx.Module):
     side: int = eqx.field(static=True)  # +1 or -1
     hand: int = eqx.field(static=True)  # +1 or -1
     damping_given: bool = eqx.field(static=True)  # c_m given as a value, not as a ratio
+    internal: bool = eqx.field(static=True)  # the gear is a ring (internal teeth), the pinion inside it
     pinion_radius: jnp.ndarray  # base radius, m
     gear_radius: jnp.ndarray  # m
     pressure_angle: jnp.ndarray  # normal pressure angle, rad
@@ -140,11 +160,12 @@ class Mesh(eqx.Module):
     ste_amplitude: jnp.ndarray  # E, m
     ste_phase: jnp.ndarray  # rad
     ste_harmonics: jnp.ndarray  # (H, 2), m
+    angle: jnp.ndarray  # rad: the line of centres, pinion to gear, from +x towards +y
 
     def __init__(self, name: str, pinion: str, gear: str, *, pinion_teeth: int, gear_teeth: int, pinion_radius,
                  gear_radius, pressure_angle, helix_angle=0.0, stiffness, damping_ratio=0.0, damping=None, side: int = 1,
                  hand: int = 1, backlash=40e-6, tvms_ratio=float("inf"), tvms_phase=0.0, tvms_harmonics=(),
-                 ste_mean=0.0, ste_amplitude=0.0, ste_phase=0.0, ste_harmonics=()):
+                 ste_mean=0.0, ste_amplitude=0.0, ste_phase=0.0, ste_harmonics=(), angle=0.0, internal: bool = False):
         self.name, self.pinion, self.gear = name, pinion, gear
         self.pinion_teeth, self.gear_teeth = int(pinion_teeth), int(gear_teeth)
         self.side, self.hand = int(side), int(hand)
@@ -161,12 +182,20 @@ class Mesh(eqx.Module):
         self.tvms_harmonics = jnp.asarray(tvms_harmonics, dtype=jnp.float64).reshape(-1, 2)
         self.ste_mean, self.ste_amplitude, self.ste_phase = _leaf(ste_mean), _leaf(ste_amplitude), _leaf(ste_phase)
         self.ste_harmonics = jnp.asarray(ste_harmonics, dtype=jnp.float64).reshape(-1, 2)
+        self.angle = _leaf(angle)
+        self.internal = bool(internal)
 
     def line_of_action(self) -> jnp.ndarray:
-        """n = (sin phi cos beta, side cos phi cos beta, hand sin beta), a unit vector."""
+        """n = R(angle) (sin phi cos beta, +-side cos phi cos beta, hand sin beta), a unit vector (- for an internal gear)."""
         cb = jnp.cos(self.helix_angle)
-        return jnp.stack([jnp.sin(self.pressure_angle) * cb, self.side * jnp.cos(self.pressure_angle) * cb,
-                          self.hand * jnp.sin(self.helix_angle)])
+        a = jnp.sin(self.pressure_angle) * cb
+        b = (-1.0 if self.internal else 1.0) * self.side * jnp.cos(self.pressure_angle) * cb
+        c, s = jnp.cos(self.angle), jnp.sin(self.angle)
+        return jnp.stack([c * a - s * b, s * a + c * b, self.hand * jnp.sin(self.helix_angle)])
+
+    def gear_arm_sign(self) -> float:
+        """+1: the gear's rotation enters x_m as the pinion's does (external teeth); -1 for an internal gear."""
+        return -1.0 if self.internal else 1.0
 
 
 class RoadLoad(eqx.Module):
@@ -267,7 +296,7 @@ class Drivetrain(eqx.Module):
         return Drivetrain(
             f"{self.name} ({name})", [b for b in self.bodies if b.name not in idle],
             [c for c in self.couplings if c.a not in idle and c.b not in idle],
-            [s for s in self.supports if s.body not in idle],
+            [s for s in self.supports if s.body not in idle and s.carrier not in idle],
             meshes, self.locks + e.locks, motor=self.motor, load=self.load, motor_torque=self.motor_torque,
             torque_curve=self.torque_curve, road=self.road,
             max_step=e.max_step if e.max_step is not None else self.max_step)

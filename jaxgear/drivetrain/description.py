@@ -37,15 +37,39 @@
     stiffness = 4.676e8              # mean mesh stiffness, N/m
     damping_ratio = 0.07
 
+    [[coupling]]                     # a rotation held to the housing (a planetary stage's ring)
+    name = "ring_mount"
+    between = ["ring", "ground"]
+    stiffness = 1e9
+
+    [[support]]                      # a planet on its pin: a bearing to a point of the carrier
+    name = "planet_1_pin"
+    body = "planet_1"
+    carrier = "carrier"
+    radius = "62 mm"                 # the pin's distance from the carrier's axis
+    angle = "90deg"                  # its angle about that axis, from +x towards +y
+    stiffness = 1e8
+
+    [[mesh]]                         # a planet in its ring: angle = the direction from the planet to the ring's centre
+    name = "ring_1"
+    pinion = "planet_1"
+    gear = "ring"
+    internal = true
+    angle = "270deg"
+    ...
+
     [[engagement]]                   # optional: shift positions
     name = "gear_1"
     locks = [["pinion_1", "sleeve"]] # the second body turns with the first
     idle = ["pinion_2", "gear_2"]    # left out in this position
     max_step = "1 us"                # optional: this position's largest step
 
-A mistake is one `ParameterError` line naming the component and its field: an unknown body, a
-duplicate name, a negative stiffness, a mesh between a body and itself, teeth that are not whole
-numbers, a radius ratio the teeth do not give (beyond 2 %), a body joined to nothing.
+A mesh's `angle` (default 0) is the direction of its line of centres, from the pinion's centre to the
+gear's; `internal = true` makes the gear a ring with the pinion inside it. A mistake is one
+`ParameterError` line naming the component and its field: an unknown body, a duplicate name, a
+negative stiffness, a mesh between a body and itself, teeth that are not whole numbers, a radius ratio
+the teeth do not give (beyond 2 %), a body joined to nothing, a carrier's pin radius that makes the
+train turn at ratios its teeth do not give (beyond 2 %).
 """
 
 from __future__ import annotations
@@ -56,8 +80,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxgear.drivetrain.components import (AXES, Body, Coupling, Drivetrain, Engagement, Lock, Mesh, RoadLoad, Support,
-                                          disc_mass)
+from jaxgear.drivetrain.components import (AXES, GROUND, Body, Coupling, Drivetrain, Engagement, Lock, Mesh, RoadLoad,
+                                          Support, disc_mass)
 from jaxgear.params import ParameterError, _read_config, config_depth, MAX_CONFIG_DEPTH
 from jaxgear.units import UnitError, split_quantity, to_si
 
@@ -69,14 +93,15 @@ TABLES = {
     "coupling": {"name": ("", "name"), "between": ("", "pair"), "stiffness": ("N m/rad", "nonnegative"),
                  "damping": ("N m s/rad", "nonnegative")},
     "support": {"name": ("", "name"), "body": ("", "body"), "stiffness": ("N/m", "matrix"),
-                "damping": ("N s/m", "matrix")},
+                "damping": ("N s/m", "matrix"), "carrier": ("", "body"), "radius": ("m", "positive"),
+                "angle": ("rad", "finite")},
     "mesh": {"name": ("", "name"), "pinion": ("", "body"), "gear": ("", "body"), "teeth": ("", "teeth"),
              "radii": ("m", "radii"), "module": ("m", "positive"), "pressure_angle": ("rad", "pressure"), "helix_angle": ("rad", "helix"),
              "side": ("", "sign"), "hand": ("", "sign"), "stiffness": ("N/m", "positive"),
              "damping_ratio": ("-", "nonnegative"), "damping": ("N s/m", "nonnegative"), "backlash": ("m", "positive"), "tvms_ratio": ("-", "ratio"),
              "tvms_phase": ("rad", "finite"), "tvms_harmonics": ("-", "harmonics"), "ste_mean": ("m", "finite"),
              "ste_amplitude": ("m", "nonnegative"), "ste_phase": ("rad", "finite"),
-             "ste_harmonics": ("m", "harmonics")},
+             "ste_harmonics": ("m", "harmonics"), "angle": ("rad", "finite"), "internal": ("", "bool")},
     "engagement": {"name": ("", "name"), "locks": ("", "pairs"), "idle": ("", "bodies"), "max_step": ("s", "positive")},
 }
 REQUIRED = {"body": ("name", "inertia"), "coupling": ("name", "between", "stiffness"),
@@ -193,6 +218,9 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
     bodies = {e["name"]: e for e in tables["body"]}
     if not bodies:
         raise ParameterError("the description has no [[body]]")
+    if GROUND in bodies:
+        raise ParameterError(f"body {GROUND!r}: the name is the housing's (a coupling to {GROUND!r} holds a rotation); "
+                             "call the body otherwise")
 
     def body_name(where, field, raw):
         if not isinstance(raw, str) or raw not in bodies:
@@ -201,9 +229,11 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
             raise ParameterError(f"{where}: {field} = {raw!r} is not a body{extra}")
         return raw
 
-    def pair(where, field, raw):
+    def pair(where, field, raw, ground=False):
         if not (isinstance(raw, list) and len(raw) == 2):
             raise ParameterError(f"{where}: {field} = {raw!r} must be two body names, [a, b]")
+        if ground and GROUND in raw and raw.count(GROUND) == 1:  # a rotation held to the housing: [body, ground]
+            return body_name(where, field, raw[1] if raw[0] == GROUND else raw[0]), GROUND
         a, b = (body_name(where, field, x) for x in raw)
         if a == b:
             raise ParameterError(f"{where}: {field} joins {a} to itself")
@@ -227,7 +257,14 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
                                                 allow_inf=f == "tvms_ratio"),
                               TABLES["mesh"][f][1], TABLES["mesh"][f][0])
                   for f in ("pressure_angle", "helix_angle", "stiffness", "damping_ratio", "backlash", "tvms_ratio",
-                            "tvms_phase", "ste_mean", "ste_amplitude", "ste_phase")}
+                            "tvms_phase", "ste_mean", "ste_amplitude", "ste_phase", "angle")}
+        internal = e.get("internal", False)
+        if not isinstance(internal, bool):
+            raise ParameterError(f"{where}: internal = {internal!r} is not allowed: must be true (the gear is a ring) "
+                                 "or false")
+        if internal and teeth[1] <= teeth[0]:
+            raise ParameterError(f"{where}: internal = true with teeth {teeth}: the ring (the gear) needs more teeth "
+                                 "than the pinion inside it")
         if "damping" in e:
             if "damping_ratio" in e:
                 raise ParameterError(f"{where}: damping and damping_ratio both give the mesh damping: give one")
@@ -260,7 +297,7 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
         for f in ("tvms_harmonics", "ste_harmonics"):
             values[f] = _harmonics(where, f, e.get(f, []), TABLES["mesh"][f][0])
         meshes.append(Mesh(e["name"], p, g, pinion_teeth=teeth[0], gear_teeth=teeth[1], pinion_radius=r_p,
-                           gear_radius=r_g, **values, **signs))
+                           gear_radius=r_g, internal=internal, **values, **signs))
         first_radius.setdefault(p, (r_p, e["name"], "pinion"))
         first_radius.setdefault(g, (r_g, e["name"], "gear"))
 
@@ -287,7 +324,7 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
     couplings = []
     for k, e in enumerate(tables["coupling"]):
         where = _where("coupling", e, k)
-        a, b = pair(where, "between", e["between"])
+        a, b = pair(where, "between", e["between"], ground=True)
         k_, c_ = (_checked(where, f, _number(where, f, e.get(f, 0.0), TABLES["coupling"][f][0]), "nonnegative",
                            TABLES["coupling"][f][0]) for f in ("stiffness", "damping"))
         couplings.append(Coupling(e["name"], a, b, k_, c_))
@@ -317,7 +354,20 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
             if np.linalg.eigvalsh(full).min() < -1e-12 * max(1.0, np.abs(full).max()):
                 raise ParameterError(f"{where}: {f} has a negative direction: it must be positive semi-definite")
             mats[f] = full
-        supports.append(Support(e["name"], b, mats["stiffness"], mats["damping"]))
+        pin = {}
+        if "carrier" in e:
+            pin["carrier"] = body_name(where, "carrier", e["carrier"])
+            if pin["carrier"] == b:
+                raise ParameterError(f"{where}: carrier = {b!r} is the body itself: a pin joins a body to another")
+            if "radius" not in e:
+                raise ParameterError(f"{where}: radius is missing: the pin's distance from {pin['carrier']}'s axis (m)")
+            for f in ("radius", "angle"):
+                unit, kind = TABLES["support"][f]
+                pin[f] = _checked(where, f, _number(where, f, e.get(f, 0.0), unit), kind, unit)
+        elif "radius" in e or "angle" in e:
+            raise ParameterError(f"{where}: {'radius' if 'radius' in e else 'angle'} places a pin on a carrier: give "
+                                 "carrier = the body it rides on, or drop it (a bearing to the ground)")
+        supports.append(Support(e["name"], b, mats["stiffness"], mats["damping"], **pin))
 
     motor = body_name("the description", "motor", data.get("motor"))
     load = body_name("the description", "load", data.get("load"))
@@ -390,6 +440,7 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
     _check_connected(dt)
     for variant in [dt.engage(e.name) for e in dt.engagements] or [dt]:
         _check_stiff(variant)
+        _check_kinematics(variant)
     return dt
 
 
@@ -463,15 +514,38 @@ def _check_stiff(dt: Drivetrain) -> None:
                          f"{free.shape[1] - 1} free motion(s) beside its rigid rotation)")
 
 
+def _check_kinematics(dt: Drivetrain) -> None:
+    """A planetary train's rigid rotation by its radii (the equations' own) within 2 % of its teeth's."""
+    from jaxgear.drivetrain import assembly
+
+    if assembly.fixed_axes(dt):
+        return  # each mesh's radius ratio is checked against its teeth already
+    lay = assembly.Layout(dt)
+    radii = np.asarray(assembly.rigid_mode(dt, lay))
+    teeth = np.asarray(assembly.rigid_mode(dt, lay, by="teeth"))
+    for body, i in lay.rotation.items():
+        if abs(radii[i] - teeth[i]) > RATIO_TOLERANCE * max(abs(teeth[i]), 1e-3):
+            pins = [s for s in dt.supports if s.carrier is not None]
+            hint = f"; check the pins' radius (support {pins[0].name})" if pins else ""
+            raise ParameterError(f"body {body!r}: the base radii turn it {radii[i]:.5g} times the motor, the teeth "
+                                 f"{teeth[i]:.5g} times (beyond {RATIO_TOLERANCE:.0%}){hint}")
+
+
 def _check_connected(dt: Drivetrain) -> None:
-    """Every body reached from the motor through couplings, meshes or locks (of any engagement)."""
+    """Every body reached from the motor through couplings, meshes, pins or locks (of any engagement)."""
     links: dict[str, set] = {b.name: set() for b in dt.bodies}
     for c in dt.couplings:
+        if c.b == GROUND:
+            continue
         links[c.a].add(c.b)
         links[c.b].add(c.a)
     for m in dt.meshes:
         links[m.pinion].add(m.gear)
         links[m.gear].add(m.pinion)
+    for s in dt.supports:  # a planet's pin turns its carrier
+        if s.carrier is not None:
+            links[s.body].add(s.carrier)
+            links[s.carrier].add(s.body)
     for e in dt.engagements:
         for lock in e.locks:
             links[lock.a].add(lock.b)
@@ -485,4 +559,4 @@ def _check_connected(dt: Drivetrain) -> None:
     alone = [b.name for b in dt.bodies if b.name not in seen]
     if alone:
         raise ParameterError(f"body {alone[0]!r} is connected to nothing the motor drives: join it by a coupling, "
-                             "a mesh or a lock")
+                             "a mesh, a pin or a lock")

@@ -24,9 +24,10 @@ from jaxtyping import Array, Float
 from jaxgear.drivetrain import assembly
 from jaxgear.drivetrain.components import Drivetrain
 from jaxgear.integrate.linalg import cholesky_solve
+from jaxgear.params import ParameterError
 from jaxgear.physics import excitation, mesh
 
-__all__ = ["DrivetrainArrays", "motor_torque_at", "assemble", "vector_field", "acceleration", "mesh_deflections", "static_equilibrium",
+__all__ = ["DrivetrainArrays", "motor_torque_at", "loaded_flanks", "assemble", "vector_field", "acceleration", "mesh_deflections", "static_equilibrium",
            "remove_rigid_motion", "project_tangent", "energy", "power"]
 
 
@@ -93,9 +94,30 @@ def assemble(dt: Drivetrain, rpm, motor_torque, *, smooth: bool = False, deadzon
         tvms_phase=stack("tvms_phase"), tvms_harmonics=_stacked_harmonics([m.tvms_harmonics for m in ms]),
         ste_mean=stack("ste_mean"), ste_amplitude=stack("ste_amplitude"), ste_phase=stack("ste_phase"),
         ste_harmonics=_stacked_harmonics([m.ste_harmonics for m in ms]), backlash=stack("backlash"),
-        flank=jnp.stack([m.side * jnp.sign(rho[lay.rotation[m.pinion]]) for m in ms]),
+        flank=loaded_flanks(dt, lay, rho),
         motor_torque=T_m, deadzone_width=jnp.asarray(deadzone_width, dtype=jnp.float64), smooth=bool(smooth),
         gate_damping=bool(gate_damping))
+
+
+def loaded_flanks(dt: Drivetrain, lay: assembly.Layout, rho) -> jnp.ndarray:
+    """The sign of x_m on the flank a positive motor torque loads, mesh by mesh (`static_equilibrium`).
+
+    A pinion on a fixed axis drives its mesh: side sign(rho_p). A planet's mesh where the planet is the pinion
+    (its ring mesh) follows from the planet's moment balance with its other mesh o, F_m G_m = -F_o G_o at
+    theta_planet: flank_m = -flank_o sign(G_o) sign(G_m)."""
+    carried = {s.body for s in dt.supports if s.carrier is not None}
+    flank = {m.name: m.side * jnp.sign(rho[lay.rotation[m.pinion]]) for m in dt.meshes if m.pinion not in carried}
+    for m in dt.meshes:
+        if m.name in flank:
+            continue
+        other = next((o for o in dt.meshes if o.name in flank and m.pinion in (o.pinion, o.gear)), None)
+        if other is None:
+            raise ParameterError(f"mesh {m.name}: its pinion {m.pinion} rides on a carrier and no other mesh of "
+                                 f"{m.pinion} tells which flank is loaded: make {m.pinion} the gear of the mesh "
+                                 "that drives it")
+        arm_sign = 1.0 if other.pinion == m.pinion else other.gear_arm_sign()
+        flank[m.name] = -flank[other.name] * other.side * arm_sign * m.side
+    return jnp.stack([flank[m.name] for m in dt.meshes])
 
 
 def _excitation(t, a: DrivetrainArrays):

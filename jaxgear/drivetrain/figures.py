@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxgear.drivetrain import assembly, modes
-from jaxgear.drivetrain.components import Drivetrain
+from jaxgear.drivetrain.components import GROUND, Drivetrain
 
 __all__ = ["topology_figure", "campbell_figure", "placement"]
 
@@ -31,8 +31,14 @@ def placement(dt: Drivetrain) -> dict[str, tuple[float, float]]:
     line, a mesh one shaft line down (up for a second mesh at the same body) at the same x."""
     links: dict[str, list[tuple[str, str]]] = {b.name: [] for b in dt.bodies}
     for c in dt.couplings:
+        if c.b == GROUND:
+            continue
         links[c.a].append((c.b, "shaft"))
         links[c.b].append((c.a, "shaft"))
+    for s in dt.supports:  # a planet's pin: its carrier beside it, as a shaft would place it
+        if s.carrier is not None:
+            links[s.body].append((s.carrier, "shaft"))
+            links[s.carrier].append((s.body, "shaft"))
     for lock in dt.locks:
         links[lock.a].append((lock.b, "shaft"))
         links[lock.b].append((lock.a, "shaft"))
@@ -49,8 +55,9 @@ def placement(dt: Drivetrain) -> dict[str, tuple[float, float]]:
                 continue
             step = (1.0, 0.0) if kind == "shaft" else (0.0, -1.6)
             spot = (x + step[0], y + step[1])
-            while spot in taken:  # a branch: the next free place down the column (or along the row)
-                spot = (spot[0], spot[1] - 1.6) if kind == "shaft" else (spot[0] + 0.5, spot[1])
+            while any(abs(spot[0] - u) < 0.7 and abs(spot[1] - v) < 0.7 for u, v in taken):
+                # a branch: the next free place down the column (or along the row)
+                spot = (spot[0], spot[1] - 1.6) if kind == "shaft" else (spot[0] + 0.8, spot[1])
             where[other] = spot
             taken.add(spot)
             order.append(other)
@@ -89,7 +96,10 @@ def topology_figure(dt: Drivetrain, path: str | Path, *, source=None, title: str
             parallel.setdefault(tuple(sorted((c.a, c.b))), []).append(c)
         for group in parallel.values():
             c = group[0]
-            (x0, y0), (x1, y1) = where[c.a], where[c.b]
+            x0, y0 = where[c.a]
+            x1, y1 = where[c.b] if c.b != GROUND else (x0 + 0.55, y0 + 0.55)  # a torsional mount to the housing
+            if c.b == GROUND:
+                ax.plot([x1 - 0.12, x1 + 0.12], [y1, y1], color="k", lw=1.5)
             t = np.linspace(0, 1, 60)
             zig = 0.06 * np.sign(np.sin(2 * np.pi * 6 * t)) * (t > 0.25) * (t < 0.75)
             dx, dy = x1 - x0, y1 - y0
@@ -101,14 +111,19 @@ def topology_figure(dt: Drivetrain, path: str | Path, *, source=None, title: str
         for lock in dt.locks:
             (x0, y0), (x1, y1) = where[lock.a], where[lock.b]
             ax.plot([x0, x1], [y0, y1], ls="--", color="0.3", lw=1.2, zorder=1)
+        alike: dict[str, list] = {}  # meshes of one kind (a planetary stage's) share one label
         for m in dt.meshes:
             (x0, y0), (x1, y1) = where[m.pinion], where[m.gear]
             for off in (-0.03, 0.03):
                 ax.plot([x0 + off, x1 + off], [y0, y1], color=colours[2], lw=2.0, zorder=1)
             kind = "spur" if float(m.helix_angle) == 0 else f"helical {np.degrees(float(m.helix_angle)):.3g} deg"
-            ax.annotate(f"{m.name}: {m.pinion_teeth}/{m.gear_teeth}, {kind}\nk0 {float(m.stiffness):.3g} N/m, "
-                        f"s {float(m.backlash) * 1e6:.3g} um", ((x0 + x1) / 2 + 0.08, (y0 + y1) / 2), ha="left",
-                        va="center", fontsize=7, color=colours[2])
+            text = (f"{m.pinion_teeth}/{m.gear_teeth}, {kind}{', internal' if m.internal else ''}\nk0 "
+                    f"{float(m.stiffness):.3g} N/m, s {float(m.backlash) * 1e6:.3g} um")
+            alike.setdefault(text, []).append(((x0 + x1) / 2 + 0.08, (y0 + y1) / 2, m.name))
+        for text, group in alike.items():
+            x, y, _ = group[0]
+            names = group[0][2] if len(group) == 1 else f"{group[0][2]} .. {group[-1][2]} ({len(group)})"
+            ax.annotate(f"{names}: {text}", (x, y), ha="left", va="center", fontsize=7, color=colours[2])
         for b in dt.bodies:
             x, y = where[b.name]
             if b.name in radii:
@@ -119,8 +134,18 @@ def topology_figure(dt: Drivetrain, path: str | Path, *, source=None, title: str
             top = max(radii.get(b.name, 0.0) * scale, 0.1)
             ax.annotate(f"{b.name}{role}\n{float(b.inertia):.3g} kg m^2", (x, y + top + 0.05), ha="center",
                         va="bottom", fontsize=7, zorder=3)
-        for s in dt.supports:  # a ground mark to the left of its body
+        for s in dt.supports:  # a ground mark to the left of its body; a pin: a dotted line to its carrier
             x, y = where[s.body]
+            if s.carrier is not None:
+                cx, cy = where[s.carrier]
+                ax.plot([x, cx], [y, cy], ls=":", color=colours[4], lw=1.2, zorder=1)
+                pins = [p for p in dt.supports if p.carrier == s.carrier]
+                if s is pins[0]:  # one label for a carrier's pins
+                    names = s.name if len(pins) == 1 else f"{pins[0].name} .. {pins[-1].name} ({len(pins)})"
+                    ax.annotate(f"{names}: pins on {s.carrier} ({dt.body(s.body).axes})\n"
+                                f"{float(np.diag(np.asarray(s.stiffness)).max()):.3g} N/m", (cx + 0.25, cy + 0.2),
+                                ha="left", va="bottom", fontsize=6.5, color=colours[4])
+                continue
             r = max(radii.get(s.body, 0.0) * scale, 0.06)
             gx, gy = x - 0.7 * r - 0.25, y - 0.7 * r - 0.25  # to the lower left, clear of shafts and meshes
             ax.plot([gx - 0.12, gx + 0.12], [gy, gy], color="k", lw=1.5)
@@ -149,11 +174,9 @@ def campbell_figure(dt: Drivetrain, path: str | Path, rpm_range: tuple[float, fl
     from jaxgear import plot
 
     lo, hi = sorted(float(r) for r in rpm_range)
-    lay = assembly.Layout(dt)
-    rho = np.asarray(assembly.rigid_mode(dt, lay, by="teeth"))
     modes_ = modes.natural_frequencies(dt)
     crossings = modes.resonance_speeds(dt, (lo, hi), orders)
-    per_rpm = {m.name: m.pinion_teeth * abs(rho[lay.rotation[m.pinion]]) / 60.0 for m in dt.meshes}
+    per_rpm = dict(modes.mesh_orders(dt))
     top = max_frequency or 1.15 * max(h * per_rpm[m] * hi for m in per_rpm for h in orders)
     N = np.linspace(lo, hi, 200)
     with plt.style.context(plot.STYLE):
@@ -169,10 +192,10 @@ def campbell_figure(dt: Drivetrain, path: str | Path, rpm_range: tuple[float, fl
                 ax.annotate(f"{f:.4g} Hz {mode['bodies'][0][0]}", (hi, f), xytext=(3, 0), textcoords="offset points",
                             va="center", fontsize=7, color="0.3", annotation_clip=False)
         styles = ("-", "--", ":", "-.")
-        for k, mesh in enumerate(dt.meshes):
+        for k, (names, rate) in enumerate(per_rpm.items()):
             for j, h in enumerate(orders):
-                ax.plot(N, h * per_rpm[mesh.name] * N, color=plot.COLOURS[k % len(plot.COLOURS)],
-                        ls=styles[j % len(styles)], lw=1.3, label=f"{mesh.name}, order {h}")
+                ax.plot(N, h * rate * N, color=plot.COLOURS[k % len(plot.COLOURS)],
+                        ls=styles[j % len(styles)], lw=1.3, label=f"{names}, order {h}")
         shown = [c for c in crossings if c["frequency_hz"] <= top]
         if shown:
             ax.plot([c["rpm"] for c in shown], [c["frequency_hz"] for c in shown], "o", ms=5, mfc="white", mec="k",
@@ -180,5 +203,5 @@ def campbell_figure(dt: Drivetrain, path: str | Path, rpm_range: tuple[float, fl
         ax.set(xlim=(lo, hi), ylim=(0, top), xlabel=plot.label("motor speed", "rev/min"),
                ylabel=plot.label("frequency", "Hz"),
                title=f"jaxgear Campbell diagram of {dt.name}: natural frequencies against mesh orders")
-        ax.legend(fontsize=7, loc="upper left", ncols=max(1, len(dt.meshes)))
+        ax.legend(fontsize=7, loc="upper left", ncols=max(1, len(per_rpm)))
         return plot.save_figure(fig, path, source)

@@ -50,7 +50,8 @@ def lane_dependence(name: str) -> str:
 
 
 def units(dt: Drivetrain, lay: assembly.Layout, name: str) -> np.ndarray:
-    """U (n x 2n): the pattern [dK, dC] a unit of the coupling or support leaf `name` adds to [K_L, C_L]."""
+    """U (n x 2n): the pattern [dK, dC] a unit of the coupling or support leaf `name` adds to [K_L, C_L]
+    (a JAX array for a pin on a carrier: it holds the pin's radius and angle)."""
     n = lay.n
     U = np.zeros((n, 2 * n))
     table, _, rest = name.partition(".")
@@ -58,20 +59,22 @@ def units(dt: Drivetrain, lay: assembly.Layout, name: str) -> np.ndarray:
     column = 0 if field.startswith("stiffness") else n
     if table == "coupling":
         c = next(c for c in dt.couplings if c.name == component)
-        d = np.zeros(n)
-        d[lay.rotation[c.a]] += 1.0
-        d[lay.rotation[c.b]] -= 1.0
+        d = assembly.coupling_incidence(c, lay)
         U[:, column:column + n] = np.outer(d, d)
         return U
     s = next(s for s in dt.supports if s.name == component)
     axes = dt.body(s.body).axes
-    row = {a: lay.translation[(s.body, a)] for a in axes}
     which = field.partition("_")[2]  # "" (isotropic), "x" (per axis) or "xy" (a matrix entry)
-    pairs = [(a, a) for a in axes] if not which else [(which[0], which[-1])]
-    for a, b in pairs:
-        if a in row and b in row:
-            U[row[a], column + row[b]] = U[row[b], column + row[a]] = 1.0
-    return U
+    E = np.zeros((len(axes), len(axes)))  # the unit entry of the support's block over its body's axes
+    for a, b in ([(a, a) for a in axes] if not which else [(which[0], which[-1])]):
+        if a in axes and b in axes:
+            E[axes.index(a), axes.index(b)] = E[axes.index(b), axes.index(a)] = 1.0
+    if s.carrier is None:
+        B = assembly.support_incidence(dt, s, lay, array=np)
+        U[:, column:column + n] = B.T @ E @ B
+        return U
+    B = assembly.support_incidence(dt, s, lay)  # a pin's place on its carrier: a leaf, traced within a sweep
+    return jnp.asarray(U).at[:, column:column + n].set(B.T @ jnp.asarray(E) @ B)
 
 
 class MeshForcing(eqx.Module):

@@ -43,7 +43,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from jaxgear.drivetrain import assembly, dynamics, lanes, modes
-from jaxgear.drivetrain.components import AXES, Drivetrain
+from jaxgear.drivetrain.components import AXES, GROUND, Drivetrain
 from jaxgear.drivetrain.parameters import DescribedParameters, drivetrain_with, parameter_class
 from jaxgear.integrate.linalg import pseudo_inverse_rows
 from jaxgear.models.base import Model
@@ -66,6 +66,7 @@ class DescribedArrays(eqx.Module):
     omega_c: Float[Array, ""]  # sqrt(k_0 / m_e) of the first mesh, rad/s
     radius: Float[Array, " n"]  # r_k of each coordinate (1 for translations), m
     affine: dict  # the value of every coupling and support leaf (their lane form's coefficients)
+    support_incidence: Float[Array, "s 3 n"]  # each support's deflection (x, y, z) from q (`assembly.support_incidence`)
     support_rows: tuple[tuple[int, int, int], ...] = eqx.field(static=True)  # q index of x, y, z (-1: none)
     translations: tuple[int, ...] = eqx.field(static=True)  # q index of every translation
 
@@ -194,11 +195,15 @@ class DrivetrainModel(Model):
         else:
             Ks = Cs = jnp.zeros((0, 3, 3))
         rows = tuple(tuple(lay.translation.get((s.body, a), -1) for a in AXES) for s in dt.supports)
+        incidence = jnp.zeros((len(dt.supports), 3, lay.n))
+        for k, s in enumerate(dt.supports):
+            own = [AXES.index(a) for a in dt.body(s.body).axes]
+            incidence = incidence.at[k, np.asarray(own, dtype=int)].set(assembly.support_incidence(dt, s, lay))
         m0 = dt.meshes[0]
         m_e = assembly.equivalent_masses(dt, lay)[0]
         affine = {n: jnp.asarray(getattr(p, n), dtype=jnp.float64) for n in self.differentiable_parameters()
                   if lanes.lane_dependence(n) == "affine"}
-        return DescribedArrays(core, Ks, Cs, jnp.sqrt(m0.stiffness / m_e), _radii(dt, lay), affine, rows,
+        return DescribedArrays(core, Ks, Cs, jnp.sqrt(m0.stiffness / m_e), _radii(dt, lay), affine, incidence, rows,
                                tuple(lay.translation.values()))
 
     def lane_form(self, args: DescribedArrays, coefficients: tuple[str, ...] = ()):
@@ -237,9 +242,7 @@ class DrivetrainModel(Model):
         if not args.support_rows:
             return jnp.zeros(0)
         rows = np.asarray(args.support_rows)
-        present = jnp.asarray(rows >= 0)
-        u = jnp.where(present, q[np.maximum(rows, 0)], 0.0)
-        udot = jnp.where(present, qdot[np.maximum(rows, 0)], 0.0)
+        u, udot = args.support_incidence @ q, args.support_incidence @ qdot  # (s, 3): the deflections, 0 off-axis
         f = jnp.einsum("sab,sb->sa", args.support_stiffness, u) + jnp.einsum("sab,sb->sa", args.support_damping, udot)
         return f[np.nonzero(rows >= 0)]  # (support, axis) in the order of `extra_outputs`
 
@@ -297,7 +300,9 @@ class DrivetrainModel(Model):
         lay = assembly.Layout(dt)
         rho = np.asarray(assembly.rigid_mode(dt, lay, by="teeth"))
         m0 = dt.meshes[0]
-        return 60.0 / (m0.pinion_teeth * abs(rho[lay.rotation[m0.pinion]]) * np.asarray(rpm, dtype=float))
+        arm = assembly.arm(dt, m0)  # a planet's mesh turns about its carrier
+        relative = rho[lay.rotation[m0.pinion]] - (rho[lay.rotation[arm]] if arm is not None else 0.0)
+        return 60.0 / (m0.pinion_teeth * abs(relative) * np.asarray(rpm, dtype=float))
 
     def max_step(self) -> float:
         """The largest RK4 step (s): the description's `max_step`, else 1 / omega_max at these parameters."""
@@ -364,6 +369,8 @@ def _radii(dt: Drivetrain, lay: assembly.Layout) -> jnp.ndarray:
         own.setdefault(lay.rotation[mesh.gear], mesh.gear_radius)
     links: dict[int, list[int]] = {}
     for c in dt.couplings:
+        if c.b == GROUND:
+            continue
         i, j = lay.rotation[c.a], lay.rotation[c.b]
         links.setdefault(i, []).append(j)
         links.setdefault(j, []).append(i)

@@ -22,7 +22,7 @@ import numpy as np
 from jaxgear.drivetrain import assembly
 from jaxgear.drivetrain.components import Drivetrain
 
-__all__ = ["mass_scaled_modes", "natural_frequencies", "resonance_speeds", "summary"]
+__all__ = ["mesh_orders", "mass_scaled_modes", "natural_frequencies", "resonance_speeds", "summary"]
 
 
 def mass_scaled_modes(dt: Drivetrain, lay: assembly.Layout | None = None):
@@ -65,22 +65,43 @@ def natural_frequencies(dt: Drivetrain, shares: int = 3) -> list[dict]:
     return out
 
 
-def resonance_speeds(dt: Drivetrain, rpm_range: tuple[float, float], orders=(1, 2, 3)) -> list[dict]:
-    """Every crossing of a mesh order with a natural frequency inside `rpm_range` (rev/min of the motor).
-
-    Returns [{"rpm", "mesh", "order", "frequency_hz"}] sorted by speed."""
+def mesh_orders(dt: Drivetrain) -> list[tuple[str, float]]:
+    """(meshes, Hz of order 1 per rev/min of the motor) of each distinct mesh frequency, z_p |rho_p - rho_a| / 60
+    (a the mesh's arm: a planet's carrier); meshes of one frequency (a planetary stage's) share one entry, their
+    names joined by commas."""
     lay = assembly.Layout(dt)
     rho = np.asarray(assembly.rigid_mode(dt, lay, by="teeth"))
+    groups: list[tuple[list[str], float]] = []
+    for mesh in dt.meshes:
+        arm = assembly.arm(dt, mesh)
+        relative = rho[lay.rotation[mesh.pinion]] - (rho[lay.rotation[arm]] if arm is not None else 0.0)
+        per_rpm = mesh.pinion_teeth * abs(relative) / 60.0
+        same = next((g for g in groups if abs(g[1] - per_rpm) <= 1e-12 * per_rpm), None)
+        if same is None:
+            groups.append(([mesh.name], per_rpm))
+        else:
+            same[0].append(mesh.name)
+    return [(", ".join(names), per_rpm) for names, per_rpm in groups]
+
+
+def resonance_speeds(dt: Drivetrain, rpm_range: tuple[float, float], orders=(1, 2, 3)) -> list[dict]:
+    """Every crossing of a mesh order with a natural frequency inside `rpm_range` (rev/min of the motor); meshes of
+    one frequency and modes of one frequency (a degenerate pair) cross once.
+
+    Returns [{"rpm", "mesh", "order", "frequency_hz"}] sorted by speed."""
     lo, hi = sorted(float(r) for r in rpm_range)
-    found = []
+    frequencies: list[float] = []
     for mode in natural_frequencies(dt):
-        for mesh in dt.meshes:
-            per_rpm = mesh.pinion_teeth * abs(rho[lay.rotation[mesh.pinion]]) / 60.0  # Hz of order 1 per rpm
+        f = mode["frequency_hz"]
+        if not frequencies or f - frequencies[-1] > 1e-9 * f:
+            frequencies.append(f)
+    found = []
+    for f in frequencies:
+        for names, per_rpm in mesh_orders(dt):
             for h in orders:
-                n = mode["frequency_hz"] / (h * per_rpm)
+                n = f / (h * per_rpm)
                 if lo <= n <= hi:
-                    found.append({"rpm": float(n), "mesh": mesh.name, "order": int(h),
-                                  "frequency_hz": mode["frequency_hz"]})
+                    found.append({"rpm": float(n), "mesh": names, "order": int(h), "frequency_hz": f})
     return sorted(found, key=lambda r: r["rpm"])
 
 

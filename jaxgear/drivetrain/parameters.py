@@ -9,8 +9,9 @@ The names follow the file: `<table>.<component>.<field>`, the table as written (
     support.<s>.stiffness_<a>        N/m per axis a of the body (the file gave one per axis)
     support.<s>.stiffness_<ab>       N/m, a full symmetric matrix (ab = xx, xy, ..., over the body's axes)
     support.<s>.damping...           N s/m, the same forms
+    support.<s>.radius, angle        m, rad: the pin's place on its carrier (a support with a carrier)
     mesh.<m>.pinion_radius, gear_radius, pressure_angle, helix_angle, stiffness, damping_ratio, backlash,
-             tvms_ratio, tvms_phase, tvms_harmonics, ste_mean, ste_amplitude, ste_phase, ste_harmonics
+             tvms_ratio, tvms_phase, tvms_harmonics, ste_mean, ste_amplitude, ste_phase, ste_harmonics, angle
     mesh.<m>.damping                 N s/m, in place of damping_ratio where the file gives the damping as a value
     motor_torque (N m), or motor_torque_curve (rows rpm, N m), or road_load.mass, wheel_radius,
              rolling_resistance, drag_area, air_density, grade (the file's [road_load]);
@@ -54,6 +55,7 @@ MESH_FIELDS = {
     "ste_mean": ("m", "finite", "mean static transmission error e_0"),
     "ste_amplitude": ("m", "nonnegative", "STE amplitude E of the fundamental"),
     "ste_phase": ("rad", "finite", "phase of the STE fundamental"),
+    "angle": ("rad", "finite", "direction of the line of centres, pinion to gear, from +x towards +y"),
 }
 MESH_DAMPING = ("N s/m", "nonnegative", "mesh damping c_m (given as a value)")
 # road load field -> (unit, allowed range, meaning)
@@ -184,6 +186,10 @@ def _fields(dt: Drivetrain) -> dict[str, dataclasses.Field]:
                 kind = "nonnegative" if i == j else "finite"
                 where = "isotropic" if i < 0 else f"{AXES[i]}{AXES[j]}" if i != j else AXES[i]
                 f[name] = number(value, unit, f"bearing {what} of {s.body} ({where})", kind)
+        if s.carrier is not None:
+            f[f"support.{s.name}.radius"] = number(float(s.radius), "m", f"radius of {s.body}'s pin on {s.carrier}")
+            f[f"support.{s.name}.angle"] = number(float(s.angle), "rad", f"angle of {s.body}'s pin on {s.carrier}, "
+                                                  "from +x towards +y", "finite")
     for m in dt.meshes:
         for field, (unit, kind, doc) in MESH_FIELDS.items():
             if field == "damping_ratio" and m.damping_given:
@@ -244,7 +250,9 @@ def drivetrain_with(dt: Drivetrain, p: ParameterSet) -> Drivetrain:
                 else:
                     matrix = matrix.at[i, j].set(get(name)).at[j, i].set(get(name))
             matrices.append(matrix)
-        supports.append(Support(s.name, s.body, *matrices))
+        pin = {} if s.carrier is None else dict(carrier=s.carrier, radius=get(f"support.{s.name}.radius"),
+                                                angle=get(f"support.{s.name}.angle"))
+        supports.append(Support(s.name, s.body, *matrices, **pin))
     meshes = []
     for m in dt.meshes:
         fields = [f for f in (*MESH_FIELDS, "tvms_harmonics", "ste_harmonics") if not (f == "damping_ratio" and
@@ -253,7 +261,7 @@ def drivetrain_with(dt: Drivetrain, p: ParameterSet) -> Drivetrain:
         if m.damping_given:
             values["damping"] = get(f"mesh.{m.name}.damping")
         meshes.append(Mesh(m.name, m.pinion, m.gear, pinion_teeth=m.pinion_teeth, gear_teeth=m.gear_teeth,
-                           side=m.side, hand=m.hand, **values))
+                           side=m.side, hand=m.hand, internal=m.internal, **values))
     road = None if dt.road is None else RoadLoad(**{f: get(f"road_load.{f}") for f in ROAD_FIELDS})
     curve = None if dt.torque_curve is None else get("motor_torque_curve")
     torque = get("motor_torque") if road is None and curve is None else 0.0
