@@ -207,6 +207,54 @@ def test_the_rigid_rotation_and_mesh_frequency_are_the_tooth_kinematics_and_the_
     assert force[0] * 4 * float(dt.meshes[0].pinion_radius) == pytest.approx(100.0, rel=1e-9)
 
 
+def test_an_overdrive_a_held_sun_and_a_train_that_cannot_turn():
+    """The loaded flanks come from the train's statics, whichever member drives: with the motor on the carrier and
+    the sun as the load (an overdrive) the sun meshes press on -1 and the ring meshes on +1, and the initial state is
+    at rest in contact; both ring and carrier held, the train cannot turn; without the ring's mount it turns two ways."""
+    data = _description(4)
+    data.update(motor="carrier", load="sun")
+    for m in data["mesh"]:  # at rest needs constant stiffness and no STE
+        m.update(tvms_ratio=float("inf"), ste_amplitude=0.0)
+    dt = from_dict(data)
+    a = dynamics.assemble(dt, 3000.0, 100.0)
+    assert list(np.asarray(a.flank)) == [-1.0, 1.0] * 4  # sun_1, ring_1, sun_2, ...: the sun driven, the ring held
+    lay = assembly.Layout(dt)
+    y = np.asarray(dynamics.static_equilibrium(a))
+    x = np.asarray(a.G) @ y[:lay.n]
+    assert np.all(np.asarray(a.flank) * x > np.asarray(a.backlash))
+    acc = np.asarray(dynamics.vector_field(0.0, y, a))[lay.n:]
+    assert np.abs(np.asarray(a.mass) * acc).max() <= 1e-8 * np.abs(np.asarray(a.external_force)).max()
+    held = _description(4)
+    held["coupling"].append({"name": "carrier_mount", "between": ["carrier", "ground"], "stiffness": 1e6})
+    with pytest.raises(ParameterError, match="cannot turn as one: coupling '(ring|carrier)_mount' holds"):
+        from_dict(held)
+    free = _description(4)
+    free["coupling"] = []
+    with pytest.raises(ParameterError, match="it turns in more than one way"):
+        from_dict(free)
+
+
+def test_numbers_changed_after_the_file_are_held_to_its_geometry(tmp_path):
+    """`--set` and `--param` build the parameters anew: a pin moved off its place, or an axis of such values, is
+    refused as the file would be; a stiff damped mount on a small inertia shortens the default step."""
+    from jaxgear.drivetrain.model import load
+
+    with pytest.raises(ParameterError, match="cannot turn as one"):
+        load("planetary", rpm=3000.0, **{"support.pin_1.radius": 0.045})
+    m = load("planetary", rpm=3000.0)
+    with pytest.raises(ParameterError, match="cannot turn as one"):
+        m.check_values("mesh.ring_1.angle", [math.pi, 0.0])
+    m.check_values("support.pin_1.stiffness_x", [5e7, 2e8])  # what does not move the geometry passes
+    text = (GEARBOXES / "planetary.toml").read_text()  # the sun held by the ring's mount, the ring driven
+    text = text.replace('motor = "sun"', 'motor = "ring"').replace('["ring", "ground"]', '["sun", "ground"]')
+    (tmp_path / "ring_in.toml").write_text(text)
+    m = load(tmp_path / "ring_in.toml", rpm=3000.0)
+    K, M, _ = _ours(m.structure())
+    undamped = 1.0 / math.sqrt(scipy.linalg.eigh(K, M, eigvals_only=True).max())
+    # the mount's real eigenvalue, c / I_sun = 50 / 4.8e-5 = 1.04e6 1/s, sets it inside RK4's real limit 2.79
+    assert m.max_step() < undamped and m.max_step() * 50.0 / 4.8e-5 < 2.79
+
+
 def _changed(edit):
     data = _description(4)
     edit(data)

@@ -85,7 +85,7 @@ from jaxgear.drivetrain.components import (AXES, GROUND, Body, Coupling, Drivetr
 from jaxgear.params import ParameterError, _read_config, config_depth, MAX_CONFIG_DEPTH
 from jaxgear.units import UnitError, split_quantity, to_si
 
-__all__ = ["from_toml", "from_dict", "base_radii", "TABLES"]
+__all__ = ["from_toml", "from_dict", "base_radii", "check_geometry", "TABLES"]
 
 # table -> {field: (unit, kind)}; kind: 'positive', 'nonnegative', 'angle', 'name', 'names', ...
 TABLES = {
@@ -438,9 +438,7 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
     dt = Drivetrain(name, built, couplings, supports, meshes, engagements=engagements, motor=motor, load=load,
                     motor_torque=motor_torque, torque_curve=torque_curve, road=road, max_step=max_step)
     _check_connected(dt)
-    for variant in [dt.engage(e.name) for e in dt.engagements] or [dt]:
-        _check_stiff(variant)
-        _check_kinematics(variant)
+    check_geometry(dt)
     return dt
 
 
@@ -496,6 +494,10 @@ def _check_stiff(dt: Drivetrain) -> None:
         if free.shape[1] <= 1:
             return
         rho = np.sqrt(m) * np.asarray(assembly.rigid_mode(dt, lay))
+        if not np.isfinite(rho).all():  # a planetary train with two free rotations: no one rigid rotation to solve
+            raise ParameterError(f"drivetrain {dt.name!r}: it turns in more than one way ({free.shape[1]} free "
+                                 "rotations): hold one more member to the housing (a coupling to \"ground\", e.g. a "
+                                 "planetary stage's ring) or join it to the load")
         rho /= np.linalg.norm(rho)
         other = free - np.outer(rho, rho @ free)  # the null directions beside the rigid rotation
         u, _, _ = np.linalg.svd(other, full_matrices=False)
@@ -508,14 +510,24 @@ def _check_stiff(dt: Drivetrain) -> None:
     worst = lay.coordinates[int(np.argmax(share))]
     body, _, coordinate = worst.partition(".")
     mend = ("give its support a stiffness along " + coordinate + f", or drop {coordinate} from its axes"
-            if coordinate != "theta" else "join it to the train by a coupling or a mesh")
+            if coordinate != "theta" else "join it to the train by a coupling or a mesh, or hold it to the housing "
+            "(a coupling to \"ground\" with a stiffness)")
     where = f" ({dt.name})" if "(" in dt.name else ""
     raise ParameterError(f"body {body!r}{where}: {worst} has no stiffness: {mend} (the train has "
                          f"{free.shape[1] - 1} free motion(s) beside its rigid rotation)")
 
 
+def check_geometry(dt: Drivetrain) -> None:
+    """`_check_stiff` and `_check_kinematics` of every engagement of `dt` (its numbers concrete): what a description
+    is held to, also after `--set` or `--param` changed its numbers."""
+    for variant in [dt.engage(e.name) for e in dt.engagements] or [dt]:
+        _check_stiff(variant)
+        _check_kinematics(variant)
+
+
 def _check_kinematics(dt: Drivetrain) -> None:
-    """A planetary train's rigid rotation by its radii (the equations' own) within 2 % of its teeth's."""
+    """A planetary train turns as one: its rigid rotation finite, deflecting no spring, and by its radii (the
+    equations' own) within 2 % of its teeth's."""
     from jaxgear.drivetrain import assembly
 
     if assembly.fixed_axes(dt):
@@ -523,12 +535,36 @@ def _check_kinematics(dt: Drivetrain) -> None:
     lay = assembly.Layout(dt)
     radii = np.asarray(assembly.rigid_mode(dt, lay))
     teeth = np.asarray(assembly.rigid_mode(dt, lay, by="teeth"))
-    for body, i in lay.rotation.items():
-        if abs(radii[i] - teeth[i]) > RATIO_TOLERANCE * max(abs(teeth[i]), 1e-3):
-            pins = [s for s in dt.supports if s.carrier is not None]
-            hint = f"; check the pins' radius (support {pins[0].name})" if pins else ""
-            raise ParameterError(f"body {body!r}: the base radii turn it {radii[i]:.5g} times the motor, the teeth "
-                                 f"{teeth[i]:.5g} times (beyond {RATIO_TOLERANCE:.0%}){hint}")
+    where = f" ({dt.name})" if "(" in dt.name else ""
+    if not (np.isfinite(radii).all() and np.isfinite(teeth).all()):
+        raise ParameterError(f"drivetrain {dt.name!r}: it turns in more than one way: hold one more member to the "
+                             "housing (a coupling to \"ground\", e.g. a planetary stage's ring) or join it to the load")
+    scale = np.abs(radii).max()
+    strain = {}  # what each component would deflect in the rigid rotation, relative to the motion itself
+    for mesh, g in zip(dt.meshes, np.asarray(assembly.mesh_gradients(dt, lay))):
+        strain[f"mesh {mesh.name!r} would slip"] = abs(g @ radii) / (np.abs(g) @ np.abs(radii) + 1e-300)
+    for c in dt.couplings:
+        twist = abs(assembly.coupling_incidence(c, lay) @ radii) / scale
+        strain[f"coupling {c.name!r} " + ("holds its member still" if c.b == GROUND else "would twist")] = twist
+    for sup in dt.supports:
+        if sup.carrier is not None:
+            moved = np.abs(np.asarray(assembly.support_incidence(dt, sup, lay)) @ radii).max()
+            strain[f"pin {sup.name!r} would deflect"] = moved / (float(sup.radius) * scale + 1e-300)
+    what, most = max(strain.items(), key=lambda kv: kv[1])
+    if most > 1e-9:
+        raise ParameterError(f"drivetrain {dt.name!r}{where} cannot turn as one: {what}; check the meshes' angles, the "
+                             "pins' radius and angle, which members are held to the ground and which gears are "
+                             "internal (a pin's position error is its meshes' ste_mean)")
+    worst, body = 0.0, None
+    for name, i in lay.rotation.items():
+        off = abs(radii[i] - teeth[i]) / max(abs(teeth[i]), 1e-3)
+        if off > worst:
+            worst, body = off, name
+    if worst > RATIO_TOLERANCE:
+        i = lay.rotation[body]
+        raise ParameterError(f"body {body!r}{where}: the base radii turn it {radii[i]:.5g} times the motor, the teeth "
+                             f"{teeth[i]:.5g} times (beyond {RATIO_TOLERANCE:.0%}); check the pins' radius: with "
+                             "these radii it is (r_sun + r_planet) / cos(pressure angle)")
 
 
 def _check_connected(dt: Drivetrain) -> None:

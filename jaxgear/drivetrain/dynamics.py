@@ -19,12 +19,12 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from jaxgear.drivetrain import assembly
 from jaxgear.drivetrain.components import Drivetrain
 from jaxgear.integrate.linalg import cholesky_solve
-from jaxgear.params import ParameterError
 from jaxgear.physics import excitation, mesh
 
 __all__ = ["DrivetrainArrays", "motor_torque_at", "loaded_flanks", "assemble", "vector_field", "acceleration", "mesh_deflections", "static_equilibrium",
@@ -77,8 +77,9 @@ def motor_torque_at(dt: Drivetrain, rpm, lay: assembly.Layout | None = None):
 
 
 def assemble(dt: Drivetrain, rpm, motor_torque, *, smooth: bool = False, deadzone_width=1e-3,
-             gate_damping: bool = False) -> DrivetrainArrays:
-    """The arrays of `dt` at motor speed `rpm` (rev/min) and motor torque `motor_torque` (N m), balanced load."""
+             gate_damping: bool = False, flank: tuple[float, ...] | None = None) -> DrivetrainArrays:
+    """The arrays of `dt` at motor speed `rpm` (rev/min) and motor torque `motor_torque` (N m), balanced load;
+    `flank` the loaded flanks (default `loaded_flanks(dt)`: give them where dt's numbers are traced)."""
     lay = assembly.Layout(dt)
     K, C = assembly.linear_matrices(dt, lay)
     rho = assembly.rigid_mode(dt, lay)
@@ -94,30 +95,35 @@ def assemble(dt: Drivetrain, rpm, motor_torque, *, smooth: bool = False, deadzon
         tvms_phase=stack("tvms_phase"), tvms_harmonics=_stacked_harmonics([m.tvms_harmonics for m in ms]),
         ste_mean=stack("ste_mean"), ste_amplitude=stack("ste_amplitude"), ste_phase=stack("ste_phase"),
         ste_harmonics=_stacked_harmonics([m.ste_harmonics for m in ms]), backlash=stack("backlash"),
-        flank=loaded_flanks(dt, lay, rho),
+        flank=jnp.asarray(loaded_flanks(dt, lay) if flank is None else flank, dtype=jnp.float64),
         motor_torque=T_m, deadzone_width=jnp.asarray(deadzone_width, dtype=jnp.float64), smooth=bool(smooth),
         gate_damping=bool(gate_damping))
 
 
-def loaded_flanks(dt: Drivetrain, lay: assembly.Layout, rho) -> jnp.ndarray:
+def loaded_flanks(dt: Drivetrain, lay: assembly.Layout | None = None) -> tuple[float, ...]:
     """The sign of x_m on the flank a positive motor torque loads, mesh by mesh (`static_equilibrium`).
 
-    A pinion on a fixed axis drives its mesh: side sign(rho_p). A planet's mesh where the planet is the pinion
-    (its ring mesh) follows from the planet's moment balance with its other mesh o, F_m G_m = -F_o G_o at
-    theta_planet: flank_m = -flank_o sign(G_o) sign(G_m)."""
-    carried = {s.body for s in dt.supports if s.carrier is not None}
-    flank = {m.name: m.side * jnp.sign(rho[lay.rotation[m.pinion]]) for m in dt.meshes if m.pinion not in carried}
-    for m in dt.meshes:
-        if m.name in flank:
-            continue
-        other = next((o for o in dt.meshes if o.name in flank and m.pinion in (o.pinion, o.gear)), None)
-        if other is None:
-            raise ParameterError(f"mesh {m.name}: its pinion {m.pinion} rides on a carrier and no other mesh of "
-                                 f"{m.pinion} tells which flank is loaded: make {m.pinion} the gear of the mesh "
-                                 "that drives it")
-        arm_sign = 1.0 if other.pinion == m.pinion else other.gear_arm_sign()
-        flank[m.name] = -flank[other.name] * other.side * arm_sign * m.side
-    return jnp.stack([flank[m.name] for m in dt.meshes])
+    From the train's own statics, on the host: the linear static state under T_m = 1 N m (every mesh in
+    contact at k_0, no backlash, no STE), (K_L + sum_j k_0j G_j G_j^T) q = F_ext on the complement of rho, and
+    flank_j = sign(G_j . q): whichever member drives (a pinion, a gear downstream of it, a planet between its
+    sun and its ring, a held sun). A mesh that carries no load there (|x| below 1e-9 of the largest) takes
+    the pinion-drives rule, side sign(rho_p). Needs the description's numbers (not traced ones): a model
+    passes those of its description (`DrivetrainModel.arrays`)."""
+    lay = lay or assembly.Layout(dt)
+    K, _ = assembly.linear_matrices(dt, lay)
+    G = np.asarray(assembly.mesh_gradients(dt, lay))
+    rho = np.asarray(assembly.rigid_mode(dt, lay))
+    k0 = np.array([float(m.stiffness) for m in dt.meshes])
+    A = np.asarray(K) + G.T @ (k0[:, None] * G)
+    load = lay.rotation[dt.load]
+    F = np.zeros(lay.n)
+    F[lay.rotation[dt.motor]] += 1.0
+    F[load] -= 1.0 / rho[load]
+    b = rho / np.linalg.norm(rho)
+    x = G @ np.linalg.solve(A + np.trace(A) / lay.n * np.outer(b, b), F - b * (b @ F))
+    rule = np.array([m.side * np.sign(rho[lay.rotation[m.pinion]]) for m in dt.meshes])
+    loaded = np.abs(x) > 1e-9 * max(np.abs(x).max(), 1e-300)
+    return tuple(float(v) for v in np.where(loaded, np.sign(x), rule))
 
 
 def _excitation(t, a: DrivetrainArrays):
@@ -172,10 +178,9 @@ def project_tangent(v, a: DrivetrainArrays):
 def static_equilibrium(a: DrivetrainArrays):
     """y* of static equilibrium: teeth on the loaded flank, e = e_0, k = k_0, qdot = 0, no rigid component.
 
-    The flank a mesh's teeth are pressed on follows the power flow: the torque reaching the pinion
-    has the sign of T_m rho_p (its power T rho_p Omega flows downstream), and the mesh torque on
-    the pinion, -F side r_p cos(beta), balances it, so F and x_m have the sign of
-    sign(T_m) sign(rho_p) side = sign(T_m) `flank`. Solves
+    The flank a mesh's teeth are pressed on follows the power flow (`loaded_flanks`: where the pinion
+    drives, the torque reaching it has the sign of T_m rho_p and the mesh torque on it, -F side r_p
+    cos(beta), balances it, so F and x_m have the sign of sign(T_m) sign(rho_p) side). Solves
     (K_L + sum_j k_0j G_j G_j^T) q = F_ext + sum_j k_0j (sign(T_m) flank_j s_j + e_0j) G_j on the
     complement of rho (the matrix plus c b b^T, b = rho / |rho|, is positive definite: an unrolled
     Cholesky, no LAPACK inside a batched program)."""

@@ -189,7 +189,8 @@ class DrivetrainModel(Model):
         p = self.params
         rpm = jnp.asarray(self.rpm, dtype=jnp.float64)
         core = dynamics.assemble(dt, rpm, dynamics.motor_torque_at(dt, rpm, lay),
-                                 smooth=p.deadzone == "smooth", deadzone_width=p.deadzone_width)
+                                 smooth=p.deadzone == "smooth", deadzone_width=p.deadzone_width,
+                                 flank=_flanks(type(self), self.engagement, self.structure()))
         if dt.supports:
             Ks, Cs = jnp.stack([s.stiffness for s in dt.supports]), jnp.stack([s.damping for s in dt.supports])
         else:
@@ -305,12 +306,24 @@ class DrivetrainModel(Model):
         return 60.0 / (m0.pinion_teeth * abs(relative) * np.asarray(rpm, dtype=float))
 
     def max_step(self) -> float:
-        """The largest RK4 step (s): the description's `max_step`, else 1 / omega_max at these parameters."""
+        """The largest RK4 step (s): the description's `max_step`, else 1 / omega_max at these parameters, or
+        2.5 / |lambda|_max where damping makes a mode faster than its frequency (an overdamped mount: RK4's real
+        stability limit is h |lambda| < 2.79), lambda the eigenvalues of the linearised first-order system."""
         dt = self.structure()
         if dt.max_step is not None:
             return float(dt.max_step)
-        w2, _, _ = modes.mass_scaled_modes(self.train())
-        return 1.0 / math.sqrt(float(np.max(w2)))
+        train = self.train()
+        w2, _, _ = modes.mass_scaled_modes(train)
+        h = 1.0 / math.sqrt(float(np.max(w2)))
+        a = dynamics.assemble(train, self.rpm, 0.0, flank=_flanks(type(self), self.engagement, dt))
+        G = np.asarray(a.G)
+        K = np.asarray(a.stiffness) + G.T @ (np.asarray(a.mesh_stiffness)[:, None] * G)
+        C = np.asarray(a.damping) + G.T @ (np.asarray(a.mesh_damping)[:, None] * G)
+        m = np.asarray(a.mass)
+        n = m.size
+        system = np.block([[np.zeros((n, n)), np.eye(n)], [-K / m[:, None], -C / m[:, None]]])
+        fastest = float(np.abs(np.linalg.eigvals(system)).max())
+        return min(h, 2.5 / fastest)
 
     def default_steps(self, points=None, multiple: int = 32) -> np.ndarray:
         """N = max(128, ceil(T / h_max)) steps per period, rounded up to a multiple of `multiple`, at each point."""
@@ -387,6 +400,15 @@ def _radii(dt: Drivetrain, lay: assembly.Layout) -> jnp.ndarray:
 
 
 _CLASSES: dict[tuple[str, str], type[DrivetrainModel]] = {}
+_FLANKS: dict[tuple[type, object], tuple[float, ...]] = {}
+
+
+def _flanks(cls: type, engagement, structure: Drivetrain) -> tuple[float, ...]:
+    """The loaded flanks of a description's engaged train, from its own numbers (once per class and engagement)."""
+    key = (cls, engagement)
+    if key not in _FLANKS:
+        _FLANKS[key] = dynamics.loaded_flanks(structure)
+    return _FLANKS[key]
 
 
 def _read(source: str | Path) -> tuple[Drivetrain, str, str]:

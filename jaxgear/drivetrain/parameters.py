@@ -95,6 +95,8 @@ def _support_names(s: Support, body: Body, what: str) -> dict[str, tuple[int, in
 class DescribedParameters(ParameterSet):
     """Base of the parameter classes `parameter_class` makes: fields with dotted names, set by keyword only."""
 
+    description = None  # the class's drivetrain, with the file's numbers (`parameter_class`)
+
     def __check_init__(self):
         # the mesh stiffness must stay positive at every mesh: |fundamental| + |harmonics| < 1 relative to k_0
         for mesh in self.meshes:
@@ -106,6 +108,27 @@ class DescribedParameters(ParameterSet):
                 raise ParameterError(f"mesh {mesh!r}: tvms_ratio/tvms_harmonics give a mesh stiffness that can reach "
                                      f"zero (relative ripple {float(np.max(ripple)):.3g}): 1/tvms_ratio + sum "
                                      "|harmonics| must be < 1")
+        self._check_geometry()
+
+    def _check_geometry(self):
+        """A planetary train's numbers changed (`--set`, `--param`) are held to what its file is
+        (`description.check_geometry`: it turns as one, at its teeth's ratios); one value at a time along an axis."""
+        from jaxgear.drivetrain import assembly
+        from jaxgear.drivetrain.description import check_geometry
+
+        dt = type(self).description
+        if dt is None or assembly.fixed_axes(dt):
+            return  # a train of fixed axes: its meshes' ratios are checked in the file
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                  if f.metadata.get("kind") not in ("static", "harmonics")}
+        if not all(isinstance(v, (float, int, np.ndarray, np.floating)) for v in values.values()):
+            return  # traced: checked where its values were made
+        along = {k: np.asarray(v) for k, v in values.items() if np.ndim(v) > 0 and np.size(v) > 1}
+        if along:  # an axis of values (`check_values`): each point on its own
+            for i in range(max(np.size(v) for v in along.values())):
+                dataclasses.replace(self, **{k: float(v.reshape(-1)[i % v.size]) for k, v in along.items()})
+            return
+        check_geometry(drivetrain_with(dt, self))
 
     @classmethod
     def from_toml(cls, path: str | Path):
@@ -185,7 +208,8 @@ def _fields(dt: Drivetrain) -> dict[str, dataclasses.Field]:
                 value = float(matrix[0, 0] if i < 0 else matrix[i, j])
                 kind = "nonnegative" if i == j else "finite"
                 where = "isotropic" if i < 0 else f"{AXES[i]}{AXES[j]}" if i != j else AXES[i]
-                f[name] = number(value, unit, f"bearing {what} of {s.body} ({where})", kind)
+                held = f"pin {what} of {s.body} on {s.carrier}" if s.carrier is not None else f"bearing {what} of {s.body}"
+                f[name] = number(value, unit, f"{held} ({where})", kind)
         if s.carrier is not None:
             f[f"support.{s.name}.radius"] = number(float(s.radius), "m", f"radius of {s.body}'s pin on {s.carrier}")
             f[f"support.{s.name}.angle"] = number(float(s.angle), "rad", f"angle of {s.body}'s pin on {s.carrier}, "
@@ -218,7 +242,7 @@ def parameter_class(dt: Drivetrain) -> type[DescribedParameters]:
     """The `ParameterSet` class of description `dt`: one field per number, defaults the file's values."""
     fields = _fields(dt)
     namespace = {"__annotations__": {name: float for name in fields}, **fields, "__init__": _keyword_init,
-                 "drivetrain_name": dt.name, "meshes": tuple(m.name for m in dt.meshes)}
+                 "drivetrain_name": dt.name, "meshes": tuple(m.name for m in dt.meshes), "description": dt}
     title = "".join(part.capitalize() for part in dt.name.replace("-", "_").split("_") if part.isidentifier()) or "Own"
     cls = type(f"{title}Parameters", (DescribedParameters,), namespace)
     cls.__doc__ = f"The numbers of the drivetrain {dt.name!r}, by dotted name (`jaxgear.drivetrain.parameters`)."
