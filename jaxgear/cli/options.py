@@ -134,11 +134,15 @@ def check_image(plot: Optional[Path]) -> None:
         raise ParameterError(f"--plot {plot} has an unknown image type: use .png, .pdf, .svg or .jpg")
 
 
+# the gearboxes shipped as descriptions, beside the paper's transmission (read from the folder: no import needed)
+SHIPPED = tuple(sorted(p.stem for p in (Path(__file__).resolve().parents[1] / "drivetrain" / "gearboxes").glob("*.toml")
+                       if p.stem != "twospeed"))
 ModelOpt = typer.Option("twospeed", "--model", help="twospeed (default), gear_pair, a drivetrain described in a file "
-                        "(gearbox.toml, docs/drivetrains.md) or shipped (spur_pair, three_stage), or file.py:ClassName.")
+                        f"(gearbox.toml, docs/drivetrains.md) or shipped ({', '.join(SHIPPED)}), or file.py:ClassName.")
 GearOpt = typer.Option(None, "--gear", help="Engaged gear: 1 or 2 (twospeed; default 2).")
 ConfigOpt = typer.Option(None, "--config", help="TOML file of parameters (name = value).")
-SetOpt = typer.Option([], "--set", help="Override a parameter: --set bearing_stiffness=1e8 (repeatable).")
+SetOpt = typer.Option([], "--set", help="Override a parameter: --set bearing_stiffness=1e8, of a description by its "
+                      "dotted name: --set mesh.stage_1.backlash=30um (repeatable; jaxgear params lists them).")
 TransientOpt = typer.Option(None, "--transient-periods", help="Periods discarded per point (default: the model's).")
 PeriodsOpt = typer.Option(None, "--periods", help="Periods recorded per point (default: the model's).")
 StepsOpt = typer.Option(None, "--steps", help="Steps per period (default: h <= 2 us gear 1, 1 us gear 2; 128 gear_pair).")
