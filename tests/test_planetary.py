@@ -270,6 +270,8 @@ def _changed(edit):
     (lambda d: d["mesh"][1].update(teeth=[80, 26], radii=["54.5545 mm", "17.7302 mm"]),
      "mesh 'ring_1': internal = true with teeth [80, 26]: the ring (the gear) needs more teeth"),
     (lambda d: d["mesh"][1].update(internal="yes"), "mesh 'ring_1': internal = 'yes' is not allowed"),
+    (lambda d: d["coupling"][0].update(between=["ground", "ground"]),
+     "coupling 'ring_mount': between = ['ground', 'ground'] joins the ground to itself"),
     (lambda d: [s.update(radius="45 mm") for s in d["support"] if s["name"].startswith("pin_")],
      "body 'carrier': the base radii turn it"),
 ])

@@ -232,7 +232,10 @@ def from_dict(data: dict, default_name: str = "drivetrain") -> Drivetrain:
     def pair(where, field, raw, ground=False):
         if not (isinstance(raw, list) and len(raw) == 2):
             raise ParameterError(f"{where}: {field} = {raw!r} must be two body names, [a, b]")
-        if ground and GROUND in raw and raw.count(GROUND) == 1:  # a rotation held to the housing: [body, ground]
+        if ground and raw.count(GROUND) == 2:
+            raise ParameterError(f"{where}: {field} = {raw!r} joins the ground to itself: a coupling joins a body to "
+                                 "another body or to the ground")
+        if ground and GROUND in raw:  # a rotation held to the housing: [body, ground]
             return body_name(where, field, raw[1] if raw[0] == GROUND else raw[0]), GROUND
         a, b = (body_name(where, field, x) for x in raw)
         if a == b:
