@@ -37,8 +37,9 @@ from jaxgear.drivetrain.components import AXES, GROUND, Drivetrain, Mesh, Suppor
 from jaxgear.integrate.linalg import cholesky_solve
 from jaxgear.params import ParameterError
 
-__all__ = ["Layout", "layout", "mass_matrix", "linear_matrices", "mesh_gradients", "rigid_mode", "mesh_frequencies",
-           "equivalent_masses", "mesh_damping", "support_incidence", "coupling_incidence", "arm", "fixed_axes"]
+__all__ = ["Layout", "layout", "mass_matrix", "linear_matrices", "mesh_gradients", "stiffness_in_contact", "rigid_mode",
+           "mesh_frequencies", "relative_turn", "equivalent_masses", "mesh_damping", "support_incidence",
+           "coupling_incidence", "arm", "fixed_axes"]
 
 
 class Layout:
@@ -156,6 +157,15 @@ def mesh_gradients(dt: Drivetrain, lay: Layout | None = None) -> jnp.ndarray:
     return jnp.stack(rows) if rows else jnp.zeros((0, lay.n))
 
 
+def stiffness_in_contact(dt: Drivetrain, lay: Layout | None = None) -> np.ndarray:
+    """K_L + sum_j k_0j G_j G_j^T (host side, numbers): the linearised stiffness with every mesh in contact."""
+    lay = lay or Layout(dt)
+    K = np.asarray(linear_matrices(dt, lay)[0])
+    G = np.asarray(mesh_gradients(dt, lay))
+    k0 = np.array([float(m.stiffness) for m in dt.meshes])
+    return K + G.T @ (k0[:, None] * G) if len(k0) else K
+
+
 def rigid_mode(dt: Drivetrain, lay: Layout | None = None, by: str = "radii") -> jnp.ndarray:
     """rho: the rigid rotation of the train, 1 at the motor, through couplings (equal) and meshes.
 
@@ -254,12 +264,14 @@ def mesh_frequencies(dt: Drivetrain, rpm, lay: Layout | None = None) -> jnp.ndar
     teeth, a the mesh's arm (`arm`: the carrier of its planet; rho_a = 0 for fixed axes)."""
     lay = lay or Layout(dt)
     rho = rigid_mode(dt, lay, by="teeth")
-    out = []
-    for mesh in dt.meshes:
-        a = arm(dt, mesh)
-        relative = rho[lay.rotation[mesh.pinion]] - (rho[lay.rotation[a]] if a is not None else 0.0)
-        out.append(2.0 * jnp.pi * mesh.pinion_teeth * jnp.abs(relative) * rpm / 60.0)
-    return jnp.stack(out)
+    return jnp.stack([2.0 * jnp.pi * mesh.pinion_teeth * jnp.abs(relative_turn(dt, lay, mesh, rho)) * rpm / 60.0
+                      for mesh in dt.meshes])
+
+
+def relative_turn(dt: Drivetrain, lay: Layout, mesh: Mesh, rho):
+    """rho_p - rho_a: the mesh's pinion's turn about its arm (`arm`; rho_a = 0 on fixed axes), per turn of the motor."""
+    a = arm(dt, mesh)
+    return rho[lay.rotation[mesh.pinion]] - (rho[lay.rotation[a]] if a is not None else 0.0)
 
 
 def equivalent_masses(dt: Drivetrain, lay: Layout | None = None) -> jnp.ndarray:

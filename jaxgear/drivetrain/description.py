@@ -498,9 +498,7 @@ def _check_stiff(dt: Drivetrain) -> None:
             return
         rho = np.sqrt(m) * np.asarray(assembly.rigid_mode(dt, lay))
         if not np.isfinite(rho).all():  # a planetary train with two free rotations: no one rigid rotation to solve
-            raise ParameterError(f"drivetrain {dt.name!r}: it turns in more than one way ({free.shape[1]} free "
-                                 "rotations): hold one more member to the housing (a coupling to \"ground\", e.g. a "
-                                 "planetary stage's ring) or join it to the load")
+            raise _turns_two_ways(dt, f" ({free.shape[1]} free rotations)")
         rho /= np.linalg.norm(rho)
         other = free - np.outer(rho, rho @ free)  # the null directions beside the rigid rotation
         u, _, _ = np.linalg.svd(other, full_matrices=False)
@@ -528,6 +526,11 @@ def check_geometry(dt: Drivetrain) -> None:
         _check_kinematics(variant)
 
 
+def _turns_two_ways(dt: Drivetrain, count: str = "") -> ParameterError:
+    return ParameterError(f"drivetrain {dt.name!r}: it turns in more than one way{count}: hold one more member to the "
+                          "housing (a coupling to \"ground\", e.g. a planetary stage's ring) or join it to the load")
+
+
 def _check_kinematics(dt: Drivetrain) -> None:
     """A planetary train turns as one: its rigid rotation finite, deflecting no spring, and by its radii (the
     equations' own) within 2 % of its teeth's."""
@@ -540,8 +543,7 @@ def _check_kinematics(dt: Drivetrain) -> None:
     teeth = np.asarray(assembly.rigid_mode(dt, lay, by="teeth"))
     where = f" ({dt.name})" if "(" in dt.name else ""
     if not (np.isfinite(radii).all() and np.isfinite(teeth).all()):
-        raise ParameterError(f"drivetrain {dt.name!r}: it turns in more than one way: hold one more member to the "
-                             "housing (a coupling to \"ground\", e.g. a planetary stage's ring) or join it to the load")
+        raise _turns_two_ways(dt)
     scale = np.abs(radii).max()
     strain = {}  # what each component would deflect in the rigid rotation, relative to the motion itself
     for mesh, g in zip(dt.meshes, np.asarray(assembly.mesh_gradients(dt, lay))):

@@ -110,11 +110,9 @@ def loaded_flanks(dt: Drivetrain, lay: assembly.Layout | None = None) -> tuple[f
     the pinion-drives rule, side sign(rho_p). Needs the description's numbers (not traced ones): a model
     passes those of its description (`DrivetrainModel.arrays`)."""
     lay = lay or assembly.Layout(dt)
-    K, _ = assembly.linear_matrices(dt, lay)
+    A = assembly.stiffness_in_contact(dt, lay)
     G = np.asarray(assembly.mesh_gradients(dt, lay))
     rho = np.asarray(assembly.rigid_mode(dt, lay))
-    k0 = np.array([float(m.stiffness) for m in dt.meshes])
-    A = np.asarray(K) + G.T @ (k0[:, None] * G)
     load = lay.rotation[dt.load]
     F = np.zeros(lay.n)
     F[lay.rotation[dt.motor]] += 1.0

@@ -300,10 +300,8 @@ class DrivetrainModel(Model):
         dt = self.structure()
         lay = assembly.Layout(dt)
         rho = np.asarray(assembly.rigid_mode(dt, lay, by="teeth"))
-        m0 = dt.meshes[0]
-        arm = assembly.arm(dt, m0)  # a planet's mesh turns about its carrier
-        relative = rho[lay.rotation[m0.pinion]] - (rho[lay.rotation[arm]] if arm is not None else 0.0)
-        return 60.0 / (m0.pinion_teeth * abs(relative) * np.asarray(rpm, dtype=float))
+        m0 = dt.meshes[0]  # a planet's mesh turns about its carrier: its pinion's turn relative to that
+        return 60.0 / (m0.pinion_teeth * abs(assembly.relative_turn(dt, lay, m0, rho)) * np.asarray(rpm, dtype=float))
 
     def max_step(self) -> float:
         """The largest RK4 step (s): the description's `max_step`, else 1 / omega_max at these parameters, or
@@ -313,13 +311,13 @@ class DrivetrainModel(Model):
         if dt.max_step is not None:
             return float(dt.max_step)
         train = self.train()
-        w2, _, _ = modes.mass_scaled_modes(train)
+        lay = assembly.Layout(train)
+        w2, _, m = modes.mass_scaled_modes(train, lay)
         h = 1.0 / math.sqrt(float(np.max(w2)))
-        a = dynamics.assemble(train, self.rpm, 0.0, flank=_flanks(type(self), self.engagement, dt))
-        G = np.asarray(a.G)
-        K = np.asarray(a.stiffness) + G.T @ (np.asarray(a.mesh_stiffness)[:, None] * G)
-        C = np.asarray(a.damping) + G.T @ (np.asarray(a.mesh_damping)[:, None] * G)
-        m = np.asarray(a.mass)
+        K = assembly.stiffness_in_contact(train, lay)
+        G = np.asarray(assembly.mesh_gradients(train, lay))
+        c_m = np.asarray(assembly.mesh_damping(train, lay))
+        C = np.asarray(assembly.linear_matrices(train, lay)[1]) + G.T @ (c_m[:, None] * G)
         n = m.size
         system = np.block([[np.zeros((n, n)), np.eye(n)], [-K / m[:, None], -C / m[:, None]]])
         fastest = float(np.abs(np.linalg.eigvals(system)).max())

@@ -31,11 +31,7 @@ def mass_scaled_modes(dt: Drivetrain, lay: assembly.Layout | None = None):
     Its null space is M^1/2 times K's: the rigid rotation, and any motion left without stiffness.
     Raises `numpy.linalg.LinAlgError` (or gives non-finite values) only for matrices out of range."""
     lay = lay or assembly.Layout(dt)
-    K, _ = (np.asarray(x) for x in assembly.linear_matrices(dt, lay))
-    G = np.asarray(assembly.mesh_gradients(dt, lay))
-    k0 = np.array([float(m.stiffness) for m in dt.meshes])
-    if len(k0):
-        K = K + G.T @ (k0[:, None] * G)
+    K = assembly.stiffness_in_contact(dt, lay)
     m = np.asarray(assembly.mass_matrix(dt, lay))
     d = 1.0 / np.sqrt(m)
     scaled = d[:, None] * K * d[None, :]
@@ -73,9 +69,7 @@ def mesh_orders(dt: Drivetrain) -> list[tuple[str, float]]:
     rho = np.asarray(assembly.rigid_mode(dt, lay, by="teeth"))
     groups: list[tuple[list[str], float]] = []
     for mesh in dt.meshes:
-        arm = assembly.arm(dt, mesh)
-        relative = rho[lay.rotation[mesh.pinion]] - (rho[lay.rotation[arm]] if arm is not None else 0.0)
-        per_rpm = mesh.pinion_teeth * abs(relative) / 60.0
+        per_rpm = mesh.pinion_teeth * abs(assembly.relative_turn(dt, lay, mesh, rho)) / 60.0
         same = next((g for g in groups if abs(g[1] - per_rpm) <= 1e-12 * per_rpm), None)
         if same is None:
             groups.append(([mesh.name], per_rpm))
@@ -96,8 +90,9 @@ def resonance_speeds(dt: Drivetrain, rpm_range: tuple[float, float], orders=(1, 
         if not frequencies or f - frequencies[-1] > 1e-9 * f:
             frequencies.append(f)
     found = []
+    orders_of_meshes = mesh_orders(dt)
     for f in frequencies:
-        for names, per_rpm in mesh_orders(dt):
+        for names, per_rpm in orders_of_meshes:
             for h in orders:
                 n = f / (h * per_rpm)
                 if lo <= n <= hi:
