@@ -7,6 +7,9 @@ import jaxgear as jg
 from jaxgear import GearPair, bifurcation
 from jaxgear.models.gear_pair import GearPairParams, non_impact_amplitude
 from jaxgear.params import ParameterError
+from jaxgear.placement import layout
+from jaxgear.studies.sweep.grid import make_grid
+from jaxgear.studies.sweep.modes import run_chains
 
 # Kahraman-Singh pair, softening backlash resonance: the non-impact branch (A < F_m) is exact
 PAIR = GearPairParams(damping_ratio=0.05, mean_force=0.1, force_amplitude=0.02)
@@ -15,7 +18,7 @@ FREQ = np.linspace(0.6, 1.4, 41)
 
 @pytest.fixture(scope="module")
 def pair_both():
-    return bifurcation(GearPair(PAIR), param="frequency", values=FREQ, sweep="both")
+    return bifurcation(GearPair(PAIR), param="frequency", values=FREQ, sweep="both", chain="sequential")
 
 
 @pytest.mark.slow
@@ -132,12 +135,74 @@ def test_gearbox_exponent_separates_regular_and_chaotic_points():
 @pytest.mark.devices(2)
 @pytest.mark.slow
 def test_chunks_stepped_side_by_side_equal_each_chunk_alone():
-    """16 chunks on 2 devices: 8 chains per device run as the lanes of one scan, each with its own step counts."""
+    """16 chunks on 2 devices: 8 chains per device run as the lanes of one scan, each with its own step counts
+    (the first pass alone, no seam recomputed: each chunk from its own start)."""
     rpm = np.concatenate([np.linspace(2500.0, 3000.0, 16), np.linspace(17000.0, 17310.0, 16)])  # mixed step counts
-    kw = dict(gear=2, sweep="forward", transient=40, periods=34)
-    ds = bifurcation(rpm=rpm, chunks=16, overlap=0, **kw)
+    model = jg.TwoSpeed(gear=2).float64()
+
+    def raw(speeds, chunks):
+        grid = make_grid(model, speeds, None, None, 40, None)
+        return run_chains(model, None, grid, 34, 1, ("forward",), True, chunks, 0, False, verify=False)
+
+    side, facts = raw(rpm, 16)
+    assert facts["chain_pieces"] == 16
+    grid = make_grid(model, rpm, None, None, 40, None)
+    work = (grid.steps[0] * (grid.transient_continued[0] + 34)).astype(float)
+    pieces = layout.axis_pieces(work, 16)
     for c in (2, 12):  # a low-speed chunk (its own step counts) and a high-speed one
-        alone = bifurcation(rpm=rpm[2 * c : 2 * c + 2], **kw)
-        for name in ("ppv_Xm2", "rms_Xm0", "Xm2"):
-            a, b = ds[name].values[2 * c : 2 * c + 2], alone[name].values
-            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9 * float(np.abs(b).max()), err_msg=name)
+        a, b = pieces[c]
+        alone = raw(rpm[a:b], 1)[0]
+        for name in ("maximum", "mean_square", "poincare"):
+            x, y = side[name][0, 0, a:b], alone[name][0, 0]
+            np.testing.assert_allclose(x, y, rtol=0, atol=1e-9 * float(np.abs(y).max()), err_msg=name)
+
+
+def test_chains_cut_across_the_hysteresis_band_are_the_one_chain_at_every_point(pair_both):
+    """The pair's softening band (W 0.80-0.90, two coexisting branches): pieces that start there from the initial
+    state land on the other branch; their seams say so and they are run again from their neighbour's end."""
+    model = GearPair(PAIR).float64()
+    grid = make_grid(model, np.array([1.0]), FREQ, "frequency", None, None)
+    first, _ = run_chains(model, "frequency", grid, model.default_record(), 1, ("forward", "backward"), False, 8, 2,
+                          False, verify=False)
+    unverified = (first["maximum"] - first["minimum"])[..., 0, 0]  # (direction, frequency)
+    assert np.max(np.abs(unverified / pair_both["ppv_X"].values - 1)) > 0.1  # the first pass alone is off-branch
+    for chunks in (4, 8):
+        ds = bifurcation(GearPair(PAIR), param="frequency", values=FREQ, sweep="both", chunks=chunks)
+        assert ds.attrs["chain_pieces"] == chunks and ds.attrs["seams_recomputed"] >= 1
+        np.testing.assert_array_equal(ds["regime"].values, pair_both["regime"].values)
+        np.testing.assert_allclose(ds["ppv_X"].values, pair_both["ppv_X"].values, rtol=1e-6)
+
+
+def test_the_engine_cuts_a_chain_into_pieces_of_equal_work_where_that_pays():
+    work = np.concatenate([np.full(20, 8.0), np.full(180, 1.0)])  # low speeds cost 8x a high one
+    pieces = layout.axis_pieces(work, 4)
+    assert pieces[0][0] == 0 and pieces[-1][1] == 200 and all(p[1] == q[0] for p, q in zip(pieces, pieces[1:]))
+    shares = [work[a:b].sum() for a, b in pieces]
+    assert max(shares) - min(shares) <= 8.0 and pieces[0][1] - pieces[0][0] < 15  # a short low-speed piece
+    plan = layout.chains(pieces, 2, 3)
+    for c in plan:  # each lead lies in its predecessor's core, just before its own core in the run's order
+        if c.predecessor < 0:
+            assert c.lead.size == 0
+            continue
+        before = plan[c.predecessor].core
+        np.testing.assert_array_equal(c.lead, before[-c.lead.size :])
+        assert abs(int(c.core[0]) - int(c.lead[-1])) == 1
+    one = lambda plan: len(plan) == 2  # noqa: E731  one chain per direction
+    assert one(layout.chain_plan(work, 1.5 * work, 2, 1, 2, 2, True, parallel=False))
+    assert one(layout.chain_plan(work[:3], work[:3], 2, 1, 2, 2, True))  # too short to cut
+    assert len(layout.chain_plan(work, 1.5 * work, 2, 1, 2, 2, True, pieces=6)) == 12
+    flat = np.ones(1000)  # points of equal cost: the lanes side by side wait for nobody
+    assert len(layout.chain_plan(flat, 1.5 * flat, 2, 1, 2, 2, True)) > 2
+    assert one(layout.chain_plan(flat, 1.5 * flat, 2, 1, 2, 2, False))  # without the lane engine: no side by side
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(chain="sideways"), "is not a way to run a continuation"),
+    (dict(chain="sequential", chunks=3), "not with chain = 'sequential'"),
+    (dict(chunks=3, overlap=0), "overlap = 0 leaves the seams"),
+])
+def test_bad_chains_are_refused(kwargs, message):
+    with pytest.raises(ParameterError, match=message):
+        bifurcation(GearPair(PAIR), param="frequency", values=FREQ[:6], sweep="forward", **kwargs)
+
+

@@ -29,8 +29,12 @@ def bifurcation(
     transient_periods: Optional[int] = TransientOpt,
     periods: Optional[int] = PeriodsOpt,
     steps: Optional[int] = StepsOpt,
-    chunks: Optional[int] = typer.Option(None, "--chunks", help="Continuation: pieces of the axis run side by side."),
-    overlap: int = typer.Option(8, "--overlap", help="Continuation: points each chunk starts early (discarded)."),
+    chain: str = typer.Option("auto", "--chain", help="Continuation: auto (pieces side by side, verified at their "
+                              "seams, where that is quicker) | parallel | sequential (one chain per direction)."),
+    chunks: Optional[int] = typer.Option(None, "--chunks", help="Continuation: pieces of the axis run side by side "
+                                         "(default: as many as is quickest)."),
+    overlap: int = typer.Option(2, "--overlap", help="Continuation: points each piece starts early, compared with "
+                                "the previous piece's at the seam (then discarded)."),
     members: int = typer.Option(8, "--members", help="Ensemble: perturbed runs per point."),
     out: Path = OutOpt,
     plot: Optional[Path] = PlotOpt,
@@ -46,6 +50,14 @@ def bifurcation(
     check_image(plot)
     if chunks is not None and sweep not in ("forward", "backward", "both"):
         raise ParameterError(f"--chunks is for continuation sweeps (forward, backward, both), not {sweep}")
+    if chain != "auto" and sweep not in ("forward", "backward", "both"):
+        raise ParameterError(f"--chain is for continuation sweeps (forward, backward, both), not {sweep}")
+    if chain not in ("auto", "parallel", "sequential"):
+        raise ParameterError(f"--chain {chain} is not a way to run a continuation: choose auto, parallel or sequential")
+    if chunks is not None and chunks > 1 and chain == "sequential":
+        raise ParameterError(f"--chunks {chunks} cuts the chain into pieces: not with --chain sequential")
+    if chunks is not None and chunks > 1 and overlap < 1:
+        raise ParameterError(f"--overlap {overlap} leaves the seams of a chunked continuation unchecked: must be >= 1")
     speeds, axis = speeds_of(rpm), parse_axis(values, "--values") if values is not None else None
     check_axes(m, param, speeds is not None)
     check_speeds(m, speeds)
@@ -54,7 +66,8 @@ def bifurcation(
     with writing({"--out": out, "--plot": plot}, [config, model_file(model)], overwrite=overwrite,
                   kinds={"--out": NC, "--plot": FIG}):
         ds = run(m, rpm=speeds, param=param, values=axis, sweep=sweep, transient=transient_periods, periods=periods,
-                 steps=steps, chunks=chunks, overlap=overlap, members=members, lyapunov=lyapunov, progress=progress_shown())
+                 steps=steps, chain=chain, chunks=chunks, overlap=overlap, members=members, lyapunov=lyapunov,
+                 progress=progress_shown())
         write_netcdf(ds, out)
         typer.echo(f"{ds.attrs['n_points']} points ({sweep}) in {ds.attrs['elapsed_s']:.1f} s; "
                    f"{ds.attrs['n_failed']} failed; wrote {out}")
@@ -80,7 +93,8 @@ def lyapunov_command(
 ):
     """Maximal Lyapunov exponent over speeds and/or a parameter (every point from the initial state)."""
     bifurcation(model=model, gear=gear, rpm=rpm, sweep="independent", param=param, values=values, config=config,
-                set_=set_, transient_periods=transient_periods, periods=periods, steps=steps, chunks=None, overlap=8,
+                set_=set_, transient_periods=transient_periods, periods=periods, steps=steps, chain="auto", chunks=None,
+                overlap=2,
                 members=1, out=out, plot=plot, strict=strict, lyapunov=True, overwrite=overwrite)
 
 

@@ -17,7 +17,8 @@ import numpy as np
 
 from jaxgear.placement import devices
 
-__all__ = ["LANE_COST", "VMAP_COST", "WIDE_LANES", "lane_cost", "layout", "layout_cost", "makespan", "plan", "Batches"]
+__all__ = ["LANE_COST", "VMAP_COST", "WIDE_LANES", "MERGED_CHAIN_LANES", "lane_cost", "layout", "layout_cost", "makespan",
+           "plan", "Batches", "Chain", "axis_pieces", "chains", "chain_makespan", "chain_plan"]
 
 # Cost per point of a batch relative to one point alone, on XLA's CPU backend, for the
 # transmission (benchmarks/batch_width.py, one core): in the lane-major layout (`integrate.lanes`,
@@ -26,11 +27,18 @@ __all__ = ["LANE_COST", "VMAP_COST", "WIDE_LANES", "lane_cost", "layout", "layou
 LANE_COST = {1: 1.0, 16: 0.29, 32: 0.21, 64: 0.18, 128: 0.17, 256: 0.25}
 VMAP_COST = {1: 1.0, 16: 0.59, 32: 0.41, 64: 0.36, 128: 0.33, 256: 0.31}
 WIDE_LANES = 16  # the narrowest batch run as one; from here on it is "wide"
+# Chains are stepped side by side from this many lanes on: below it the lane engine's batch step costs more than
+# the chains' single-lane steps one after another (2 lanes: 3.2-4.9 us per lane-step against 1.7 alone; 8: 0.9-1.2)
+MERGED_CHAIN_LANES = 8
 
 
 def lane_cost(width: int, costs: dict = LANE_COST) -> float:
-    """Cost per point in a batch of `width` lanes, relative to one point alone (`costs`: the engine's table)."""
-    return costs.get(width, costs[max(costs)])
+    """Cost per point in a batch of `width` lanes, relative to one point alone (`costs`: the engine's table;
+    between its widths, interpolated in log2 of the width; beyond the widest, the widest's)."""
+    if width in costs:
+        return costs[width]
+    widths = sorted(costs)
+    return float(np.interp(np.log2(max(width, 1)), np.log2(widths), [costs[w] for w in widths]))
 
 
 def _unit(B, members, head, tail, costs):
@@ -157,3 +165,109 @@ def plan(steps, transient, n_record, batch_size, n_dev, costs: dict = LANE_COST,
         fill = np.where(fill < 0, order[-1], fill)
         out.append(Batches(batches, np.where(batches < 0, fill, batches), b_steps, b_trans))
     return n_dev, out
+
+
+# --- continuation chains cut into pieces -----------------------------------------------------------------
+
+
+class Chain(eqx.Module):
+    """One chain of a continuation: a piece of the sweep axis in one direction (host arrays of axis indices).
+
+    `lead` are the points it starts early (from the initial state), compared at the seam with the same
+    points of its predecessor (the chain of the neighbouring piece that the sequential chain runs
+    first) and then discarded; `core` are the points it contributes, in the order run."""
+
+    direction: int
+    piece: int
+    lead: np.ndarray
+    core: np.ndarray
+    predecessor: int  # index of the chain before it in its direction, -1 for a direction's first
+
+
+def axis_pieces(work: np.ndarray, k: int) -> list[tuple[int, int]]:
+    """The sweep axis cut into k contiguous pieces [a, b) of about equal work (`work`: each point's cost), each
+    of at least one point: a low-speed piece (many steps per period) holds fewer points than a high-speed one."""
+    n = work.size
+    k = int(max(1, min(k, n)))
+    edges = np.searchsorted(np.cumsum(work) / work.sum(), np.arange(1, k) / k, side="left") + 1
+    edges = np.concatenate([[0], edges, [n]])
+    for i in range(1, k + 1):  # at least one point each, cuts kept in order
+        edges[i] = min(max(edges[i], edges[i - 1] + 1), n - (k - i))
+    return [(int(edges[i]), int(edges[i + 1])) for i in range(k)]
+
+
+def chains(pieces: list[tuple[int, int]], n_directions: int, overlap: int) -> list[Chain]:
+    """The chains of pieces in each direction (0 forward, 1 backward of `n_directions` given in that order
+    of the caller): a piece's chain starts `overlap` points early, inside its predecessor's core (at most
+    all of it)."""
+    out = []
+    k = len(pieces)
+    for d in range(n_directions):
+        base = len(out)
+        for c, (a, b) in enumerate(pieces):
+            if d == 0:
+                ov = min(overlap, pieces[c - 1][1] - pieces[c - 1][0]) if c else 0
+                lead, core, pred = np.arange(a - ov, a), np.arange(a, b), (base + c - 1 if c else -1)
+            else:
+                ov = min(overlap, pieces[c + 1][1] - pieces[c + 1][0]) if c < k - 1 else 0
+                lead, core = np.arange(b + ov - 1, b - 1, -1), np.arange(b - 1, a - 1, -1)
+                pred = base + c + 1 if c < k - 1 else -1
+            out.append(Chain(d, c, lead.astype(int), core.astype(int), pred))
+    return out
+
+
+def chain_makespan(plan: list[Chain], work: np.ndarray, fresh: np.ndarray, n_lanes: int, n_dev: int,
+                   lane_engine: bool, costs: dict = LANE_COST) -> float:
+    """Estimated time until the last device is done with the first pass of `plan`, in units of one point's
+    steps alone. A device's chains are dealt as `run_chains` deals them (by their work, `devices.balance`);
+    in the lane engine, from `MERGED_CHAIN_LANES` lanes on, they run side by side, every position waiting
+    for its slowest chain; otherwise one after another. `work`: a point's cost continued; `fresh`: from the
+    initial state (a chain's first point). `n_dev`: the devices there are (a plan uses at most one per chain)."""
+    rows = [np.concatenate([c.lead, c.core]) for c in plan]
+    per_point = [np.concatenate([fresh[r[:1]], work[r[1:]]]) for r in rows]
+    n_dev = max(1, min(n_dev, len(rows)))
+    order = devices.balance(len(rows), np.array([p.sum() for p in per_point]), n_dev=n_dev)
+    L = max(r.size for r in rows)
+    span = 0.0
+    for block in np.array_split(order, n_dev):
+        mine = [per_point[i] for i in block if i >= 0]
+        width = len(mine) * n_lanes
+        if lane_engine and len(mine) > 1 and width >= MERGED_CHAIN_LANES:
+            table = np.zeros((len(mine), L))
+            for j, p in enumerate(mine):
+                table[j, : p.size] = p
+            t = table.max(axis=0).sum() * width * lane_cost(width, costs)
+        else:
+            t = sum(p.sum() for p in mine) * n_lanes * (lane_cost(n_lanes, costs) if lane_engine else 1.0)
+        span = max(span, t)
+    return span
+
+
+# a parallel first pass must be estimated this much quicker than one chain per direction to be chosen: its
+# seams may send chunks back for a recompute and that program is one more compile
+PARALLEL_MARGIN = 0.7
+PIECE_COUNTS = (2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128)
+
+
+def chain_plan(work: np.ndarray, fresh: np.ndarray, n_directions: int, n_lanes: int, overlap: int, n_dev: int,
+               lane_engine: bool, pieces: int | None = None, parallel: bool | None = None,
+               costs: dict = LANE_COST) -> list[Chain]:
+    """The chains of a continuation: `pieces` of the axis per direction when given; else the count of
+    `PIECE_COUNTS` (pieces of at least 2 points) whose first pass `chain_makespan` estimates quickest, taken
+    over one chain per direction where it is at least 1/`PARALLEL_MARGIN` quicker (`parallel` None), always
+    (True), never (False)."""
+    if pieces is not None or parallel is False:
+        return chains(axis_pieces(work, 1 if parallel is False else pieces), n_directions, overlap)
+    one = chains(axis_pieces(work, 1), n_directions, overlap)
+    t_one = chain_makespan(one, work, fresh, n_lanes, n_dev, lane_engine, costs)
+    best, t_best = None, np.inf
+    for k in PIECE_COUNTS:
+        if 2 * k > work.size:
+            break
+        plan = chains(axis_pieces(work, k), n_directions, overlap)
+        t = chain_makespan(plan, work, fresh, n_lanes, n_dev, lane_engine, costs)
+        if t < t_best:
+            best, t_best = plan, t
+    if best is None or (parallel is None and t_best > PARALLEL_MARGIN * t_one):
+        return one
+    return best

@@ -13,8 +13,14 @@ Sweep modes:
 * `forward` / `backward` / `both`: numerical continuation along the sweep axis (the speed, or
   the parameter when one speed is given): each point starts from the final state of its
   neighbour, with the forcing phase kept continuous (t0' = t_end w_old / w_new), so jumps and
-  hysteresis appear. `chunks` splits the axis into pieces that run side by side, each starting
-  `overlap` points early from the initial state; the overlap is discarded.
+  hysteresis appear. The axis is cut into pieces of equal work that run side by side (`chain`
+  'auto': as many as the engine's cost table finds quickest, one where that is one chain per
+  direction; `chunks` to choose), each starting `overlap` points early from the initial state.
+  At every seam the overlap is compared with the previous piece's chain (regime and Poincare
+  quantiles, as the ensemble compares its members); a piece that is on another attractor there
+  is run again from the previous piece's end state, until every seam agrees: the result is the
+  sequential chain's branch at every point (`modes.run_chains`). `chain='sequential'`: one chain
+  per direction.
 * `ensemble`: `members` runs per point from randomly perturbed initial states
   (`Model.perturb`), clustered into distinct attractors by their Poincare sets
   (`classify.count_attractors`).
@@ -43,9 +49,10 @@ from jaxgear.studies.sweep.dataset import sweep_dataset
 from jaxgear.studies.sweep.grid import make_grid
 from jaxgear.studies.sweep.modes import point, run_chains, run_independent
 
-__all__ = ["bifurcation", "exponent_derivative", "SWEEPS"]
+__all__ = ["bifurcation", "exponent_derivative", "SWEEPS", "CHAINS"]
 
 SWEEPS = ("independent", "forward", "backward", "both", "ensemble")
+CHAINS = ("auto", "parallel", "sequential")
 
 
 def _axes(model: Model, rpm, param, values):
@@ -77,7 +84,8 @@ def _axes(model: Model, rpm, param, values):
 
 def bifurcation(model=None, *, gear: int | None = None, rpm=None, param: str | None = None, values=None,
                 sweep: str = "independent", transient: int | None = None, periods: int | None = None,
-                steps: int | None = None, chunks: int | None = None, overlap: int = 8, members: int = 8,
+                steps: int | None = None, chain: str = "auto", chunks: int | None = None, overlap: int = 2,
+                members: int = 8,
                 seed: int = 0, batch_size: int = 128, attractor_tolerance: float = 0.1,
                 lyapunov: bool = False, progress: bool = False) -> xr.Dataset:
     """Bifurcation data of a model over its speed axis (`rpm`) and/or values of parameter `param`.
@@ -95,6 +103,12 @@ def bifurcation(model=None, *, gear: int | None = None, rpm=None, param: str | N
     metric) over the record: `mle` (per unit of the model's time), `mle_per_period`, and
     `regime` becomes 'chaotic' where the model's threshold says so.
 
+    Continuation (`sweep` forward, backward, both) runs each direction's chain in `chunks` pieces
+    side by side, verified at their seams (see the module's text): `chain` 'auto' lets the engine's
+    cost table choose how many (one where cutting would not pay), 'parallel' at least two,
+    'sequential' one chain per direction; `overlap` (>= 1 with pieces) points are compared at each
+    seam. The dataset's attributes `chain_pieces`, `seams_recomputed` and `chain_passes` say what ran.
+
     `progress`: show the points done, rate and ETA on stderr (`jaxgear.progress`; a live bar in
     a terminal or notebook, else one line at the end). The numbers do not depend on it.
     """
@@ -108,6 +122,12 @@ def bifurcation(model=None, *, gear: int | None = None, rpm=None, param: str | N
     batch_size = check_integer("batch_size", batch_size, 1)
     seed = check_integer("seed", seed, None)
     chunks = None if chunks is None else check_integer("chunks", chunks, 1)
+    if chain not in CHAINS:
+        raise ParameterError(f"chain = {chain!r} is not a way to run a continuation: choose one of {', '.join(CHAINS)}")
+    if chunks is not None and chunks > 1 and chain == "sequential":
+        raise ParameterError(f"chunks = {chunks} cuts the chain into pieces: not with chain = 'sequential'")
+    if chunks is not None and chunks > 1 and overlap < 1:
+        raise ParameterError("overlap = 0 leaves the seams of a chunked continuation unchecked: must be >= 1")
     if not (isinstance(attractor_tolerance, (int, float)) and math.isfinite(attractor_tolerance)
             and attractor_tolerance >= 0):
         raise ParameterError(f"attractor_tolerance = {attractor_tolerance!r} is not allowed: must be a finite "
@@ -138,13 +158,16 @@ def bifurcation(model=None, *, gear: int | None = None, rpm=None, param: str | N
         else:
             directions = ("forward", "backward") if sweep == "both" else (sweep,)
             along_speed = n_r > 1 or n_v == 1
-            res = run_chains(traced, param, grid, n_record, samples_per_period, directions, along_speed, chunks,
-                             overlap, lyapunov, bar.live)
+            res, facts = run_chains(traced, param, grid, n_record, samples_per_period, directions, along_speed,
+                                    chunks, overlap, lyapunov, bar.live, attractor_tolerance,
+                                    parallel={"auto": None, "parallel": True, "sequential": False}[chain])
         if not bar.live:  # the one line at the end counts them all
             bar.advance(n_dir * n_r * n_v * K)
     elapsed = time.perf_counter() - started
-    return sweep_dataset(model, grid, param, res, sweep, directions, n_record, elapsed, attractor_tolerance,
-                         lyapunov)
+    ds = sweep_dataset(model, grid, param, res, sweep, directions, n_record, elapsed, attractor_tolerance, lyapunov)
+    if directions is not None:
+        ds.attrs.update(facts)
+    return ds
 
 
 def exponent_derivative(model=None, *, gear: int | None = None, rpm: float | None = None, param: str,

@@ -27,7 +27,7 @@ from jaxgear.analysis import classify
 from jaxgear.models import Model
 from jaxgear.studies.sweep.grid import Grid
 
-__all__ = ["sweep_dataset", "band_summaries", "observable_meaning", "observable_attrs", "AXIS_NAMES"]
+__all__ = ["sweep_dataset", "point_regimes", "band_summaries", "observable_meaning", "observable_attrs", "AXIS_NAMES"]
 
 AXIS_NAMES = {"rpm": "input (pinion) speed"}
 _UNIT_WORDS = {"rev/min": "rpm"}
@@ -124,6 +124,26 @@ def observable_names(ds: xr.Dataset) -> list[str]:
     return [n for n in str(ds.attrs.get("observables", "")).split(",") if n]
 
 
+def point_regimes(model: Model, res: dict, n_record: int, lyapunov: bool):
+    """Each point's regime label, period (in forcing periods, 0: none) and, with `lyapunov`, its maximal exponent
+    (per unit of time and per period; else None): from the Poincare samples of all observables
+    (`classify.classify`), 'chaotic' where the model's threshold says so. `res`: the engine's arrays by
+    name (`poincare` (..., P, k), `finite`, `log_stretch`, `period`), any leading shape."""
+    ok = np.asarray(res["finite"], dtype=bool)
+    Y = np.asarray(res["poincare"])
+    flat_Y = Y.reshape((-1,) + Y.shape[-2:])
+    labels = [classify.classify(y, bool(g)) for y, g in zip(flat_Y, ok.reshape(-1))]
+    regime = np.array([classify.regime_label(*lab) for lab in labels], dtype=object).reshape(ok.shape)
+    period = np.array([lab[1] for lab in labels]).reshape(ok.shape)
+    mle = per_period = None
+    if lyapunov:
+        per_period = np.where(ok, np.asarray(res["log_stretch"]).sum(axis=-1) / n_record, np.nan)
+        mle = per_period / np.asarray(res["period"])
+        chaotic = np.asarray(model.is_chaotic(np.nan_to_num(mle), np.nan_to_num(per_period))) & ok
+        regime = np.where(chaotic, "chaotic", regime)
+    return regime, period, mle, per_period
+
+
 def sweep_dataset(model: Model, grid: Grid, param, res: dict, sweep, directions, n_record, elapsed,
                   attractor_tolerance, lyapunov) -> xr.Dataset:
     """res: arrays of shape (direction, n_values, n_speeds, [member], ...)."""
@@ -165,18 +185,9 @@ def sweep_dataset(model: Model, grid: Grid, param, res: dict, sweep, directions,
         data["ppv_" + name] = (dims, shape(mask(mx - mn)), observable_attrs(meaning, "PPV of {}"))
         data["rms_" + name] = (dims, shape(mask(np.sqrt(ms))), observable_attrs(meaning, "RMS (mean included) of {}"))
         data["mean_" + name] = (dims, shape(mask(mean)), observable_attrs(meaning, "mean of {}"))
-    # regimes from the Poincare samples of all observables
+    regime, period, mle, per_period = point_regimes(model, res, n_record, lyapunov)
     Y = np.asarray(res["poincare"])
-    flat_Y = Y.reshape((-1,) + Y.shape[-2:])
-    flat_ok = ok.reshape(-1)
-    labels = [classify.classify(y, bool(g)) for y, g in zip(flat_Y, flat_ok)]
-    regime = np.array([classify.regime_label(*lab) for lab in labels], dtype=object).reshape(ok.shape)
-    period = np.array([lab[1] for lab in labels]).reshape(ok.shape)
     if lyapunov:
-        per_period = np.where(ok, res["log_stretch"].sum(axis=-1) / n_record, np.nan)
-        mle = per_period / res["period"]
-        chaotic = np.asarray(model.is_chaotic(np.nan_to_num(mle), np.nan_to_num(per_period))) & ok
-        regime = np.where(chaotic, "chaotic", regime)
         data["mle"] = (dims, shape(mle), {"units": model.exponent_unit,
                                           "long_name": "maximal Lyapunov exponent over the record"})
         data["mle_per_period"] = (dims, shape(per_period), {"units": "1", "long_name": "mle x forcing period"})

@@ -24,7 +24,10 @@ from jaxtyping import Array, Float
 from jaxgear import integrate, progress as reporting
 from jaxgear.integrate.running import Moments
 from jaxgear.models import Model
+from jaxgear.params import ParameterError
 from jaxgear.placement import devices, layout
+from jaxgear.analysis import classify
+from jaxgear.studies.sweep.dataset import point_regimes
 from jaxgear.studies.sweep.grid import Grid, point_values
 
 __all__ = ["PointResult", "point", "lane_points", "lane_coefficients", "run_independent", "run_chains"]
@@ -120,11 +123,6 @@ def lane_points(model: Model, param, n_record, samples, coefficients, x, y_start
     return out, rec.final_state.T, rec.final_time * rate, rec.finite
 
 
-# Chains are stepped side by side from this many lanes on: below it the lane engine's batch step costs more than
-# the chains' single-lane steps one after another (2 lanes: 3.2-4.9 us per lane-step against 1.7 alone; 8: 0.9-1.2)
-MERGED_CHAIN_LANES = 8
-
-
 def _state_like(model: Model):
     """Zeros of the state's shape (a continuation's 'previous state' before its first point)."""
     shape = jax.eval_shape(lambda: model.initial_state(model.prepare(model.arrays()))).shape
@@ -171,50 +169,58 @@ def _independent(model, param, n_record, samples, lyapunov, live, parts):
 
 
 @eqx.filter_jit
-def _continuation(model, param, n_record, samples, lyapunov, live, xs, steps, transient, kept):
+def _continuation(model, param, n_record, samples, lyapunov, live, merge, xs, steps, transient, kept, start):
     """One device's chains of continuation: xs leaves (chains, L, lanes); steps, transient (chains, L);
-    kept (chains, L) the points of each position that are the sweep's (for the progress bar).
+    kept (chains, L) the points of each position that are the sweep's (for the progress bar); start:
+    (y (chains, lanes, n), forcing phase (chains, lanes), fresh (chains, lanes), run (chains,)): where each
+    chain starts (from the initial state where fresh) and which chains run at all.
 
     A chain is a lax.scan along the sweep axis, with the lanes of one position (the other axis:
-    same speed, hence the same steps and transient) stepped together. In the lane engine the
-    device's chains (directions, chunks) run side by side as lanes of one scan when they make at
-    least `MERGED_CHAIN_LANES` lanes, each lane with its own bounds (a ragged batch); otherwise, and
-    without a lane form, they run one after another.
+    same speed, hence the same steps and transient) stepped together. With `merge`, in the lane
+    engine, the device's chains run side by side as lanes of one scan when they make at least
+    `MERGED_CHAIN_LANES` lanes, each lane with its own bounds (a ragged batch); otherwise they run one
+    after another, and a chain that is not to run costs nothing (a recompute pass of a few chains).
+    Returns the points' results and, per position, the state and forcing phase each lane ends in.
     """
-    zero = _state_like(model)
     coefficients = lane_coefficients(model, param)
 
     def chain(item):
-        xc, nc, tc, kc = item
-        lanes = jax.tree_util.tree_leaves(xc)[0].shape[1]
+        xc, nc, tc, kc, (y0, ph0, fresh0, _) = item
 
         def step(carry, pos):
-            y_prev, phase_prev, ok_prev, is_first = carry
+            y_prev, phase_prev, restart = carry
             x, n, tr, count = pos
-            fresh = is_first | ~ok_prev
             if coefficients is not None:  # at every width: L = 1 too is faster than the point's field
                 out, y_end, phase_end, ok = lane_points(model, param, n_record, samples, coefficients, x, y_prev,
-                                                        phase_prev, fresh, n, tr, lyapunov=lyapunov)
+                                                        phase_prev, restart, n, tr, lyapunov=lyapunov)
             else:
                 def one(x1, y1, ph1, fr1):
                     return point(model, param, n_record, samples, x1, y1, ph1, fr1, n, tr, lyapunov=lyapunov)
 
-                out, y_end, phase_end, ok = jax.vmap(one)(x, y_prev, phase_prev, fresh)
+                out, y_end, phase_end, ok = jax.vmap(one)(x, y_prev, phase_prev, restart)
             _report(live, count, out)
-            return (y_end, phase_end, ok, jnp.array(False)), out
+            return (y_end, phase_end, ~ok), (out, y_end, phase_end)  # a point that diverged: its successor restarts
 
-        init = (jnp.zeros((lanes,) + zero.shape), jnp.zeros(lanes), jnp.ones(lanes, bool), jnp.array(True))
-        return jax.lax.scan(step, init, (xc, nc, tc, kc))[1]
+        return jax.lax.scan(step, (y0, ph0, fresh0), (xc, nc, tc, kc))[1]
 
     n_chains, length, lanes = jax.tree_util.tree_leaves(xs)[0].shape[:3]
     counts = kept * lanes
-    if coefficients is None or n_chains == 1 or n_chains * lanes < MERGED_CHAIN_LANES:
-        return jax.lax.map(chain, (xs, steps, transient, counts))
+    items = (xs, steps, transient, counts, start)
+    if not merge or coefficients is None or n_chains == 1 or n_chains * lanes < layout.MERGED_CHAIN_LANES:
+        def maybe(item):
+            shapes = jax.eval_shape(chain, item)
+            return jax.lax.cond(item[-1][-1], chain, lambda _: jax.tree_util.tree_map(
+                lambda a: jnp.zeros(a.shape, a.dtype), shapes), item)
+
+        return jax.lax.map(maybe, items)
     # the lane engine steps every chain of the device side by side, as lanes of one chain: each lane keeps
     # its own position's bounds (ragged), so a chain's numbers are those it has when it runs alone
-    merge = lambda a: jnp.swapaxes(a, 0, 1).reshape((length, n_chains * lanes) + a.shape[3:])  # noqa: E731
+    side = lambda a: jnp.swapaxes(a, 0, 1).reshape((length, n_chains * lanes) + a.shape[3:])  # noqa: E731
     widen = lambda a: jnp.repeat(a.T, lanes, axis=1)  # noqa: E731  (chains, L) -> (L, chains * lanes)
-    merged = chain((jax.tree_util.tree_map(merge, xs), widen(steps), widen(transient), jnp.sum(counts, axis=0)))
+    flat = lambda a: a.reshape((n_chains * lanes,) + a.shape[2:])  # noqa: E731
+    y0, ph0, fresh0, run = start
+    merged = chain((jax.tree_util.tree_map(side, xs), widen(steps), widen(transient), jnp.sum(counts, axis=0),
+                    (flat(y0), flat(ph0), flat(fresh0), run)))
     split = lambda a: jnp.swapaxes(a.reshape((length, n_chains, lanes) + a.shape[2:]), 0, 1)  # noqa: E731
     return jax.tree_util.tree_map(split, merged)
 
@@ -263,55 +269,170 @@ def run_independent(model: Model, param, grid: Grid, n_record, samples, K, seed,
 
 
 def run_chains(model: Model, param, grid: Grid, n_record, samples, directions, along_speed, chunks, overlap,
-               lyapunov, live=False):
-    """Continuation along the sweep axis in each direction; arrays (directions, n_values, n_speeds, ...).
+               lyapunov, live=False, attractor_tolerance: float = 0.1, parallel: bool | None = None,
+               verify: bool = True):
+    """Continuation along the sweep axis in each direction; (arrays (directions, n_values, n_speeds, ...), facts).
 
-    `live`: report each finished position to the progress bar showing now (`jaxgear.progress.tick`)."""
+    The axis is cut into pieces of about equal work (`chunks` of them per direction, or as many as
+    `layout.chain_plan` finds quickest with the engine's cost table; `parallel` False: one chain per
+    direction), each a chain of its own, all run side by side. A piece's chain starts `overlap` points
+    early from the initial state; at each seam those points are compared with the same points of the
+    chain before it (`same_attractor`: the regime and the Poincare set's quantiles). Where they differ
+    (a hysteresis band, coexisting attractors), the chain is run again from its predecessor's end state,
+    once that predecessor is itself settled, until every seam agrees: every point is then on the branch
+    that one sequential chain follows. `facts`: pieces per direction, seams recomputed, passes.
+
+    `live`: report each finished position of the first pass to the progress bar showing now. `verify` False
+    keeps the first pass as it is (each piece from its own start: for tests of the engine, not a sweep's result)."""
     n_v, n_r = grid.shape
     n_axis, n_lanes = (n_r, n_v) if along_speed else (n_v, n_r)
-    chunks = int(max(1, min(chunks or 1, n_axis)))
-    overlap = int(max(0, overlap))
-    length = math.ceil(n_axis / chunks)
-    rows, keeps, dirs = [], [], []
-    for d, direction in enumerate(directions):
-        order = np.arange(n_axis) if direction == "forward" else np.arange(n_axis)[::-1]
-        for c in range(chunks):
-            core = order[c * length : (c + 1) * length]
-            if core.size == 0:
-                continue
-            lead = order[max(0, c * length - overlap) : c * length]
-            rows.append(np.concatenate([lead, core]))
-            keeps.append(np.concatenate([np.zeros(lead.size, bool), np.ones(core.size, bool)]))
-            dirs.append(d)
-    L = max(r.size for r in rows)
-    n_dev = devices.count_for(len(rows))
-    deal = devices.balance(len(rows), n_dev=n_dev)  # chains of equal length: equal counts balance the work
-    rows = [rows[i] if i >= 0 else rows[0] for i in deal]
-    keeps = [keeps[i] if i >= 0 else np.zeros_like(keeps[0]) for i in deal]
-    dirs = [dirs[i] if i >= 0 else dirs[0] for i in deal]
-    axis_idx = np.stack([np.concatenate([r, np.full(L - r.size, r[-1])]) for r in rows])  # (chains, L)
-    keep = np.stack([np.concatenate([k, np.zeros(L - k.size, bool)]) for k in keeps])
     lane = np.arange(n_lanes)
-    if along_speed:
-        iv = np.broadcast_to(lane[None, None, :], axis_idx.shape + (n_lanes,))
-        ir = np.broadcast_to(axis_idx[..., None], iv.shape)
-    else:
-        ir = np.broadcast_to(lane[None, None, :], axis_idx.shape + (n_lanes,))
-        iv = np.broadcast_to(axis_idx[..., None], ir.shape)
-    xs = grid.leaves(iv, ir)
-    # the lanes of one position share their loop bounds (the longest of them); fresh at a chain's start
-    steps = grid.steps[iv, ir].max(axis=-1)
-    transient = grid.transient_continued[iv, ir].max(axis=-1)
-    transient[:, 0] = grid.transient_fresh[iv[:, 0], ir[:, 0]].max(axis=-1)
-    statics = (param, n_record, samples, lyapunov, bool(live))
-    out = _as_dict(devices.map_blocks(lambda m, u: _continuation(m, *statics, *u), model,
-                                      (xs, jnp.asarray(steps), jnp.asarray(transient), jnp.asarray(keep, dtype=jnp.int32)),
-                                      n_dev=n_dev))
+
+    def indices(axis_idx):
+        """(iv, ir) of shape axis_idx.shape + (lanes,)."""
+        a = np.asarray(axis_idx)
+        other = np.broadcast_to(lane, a.shape + (n_lanes,))
+        along = np.broadcast_to(a[..., None], other.shape)
+        return (other, along) if along_speed else (along, other)
+
+    iv_axis, ir_axis = indices(np.arange(n_axis))
+    steps_axis = grid.steps[iv_axis, ir_axis].max(axis=-1)
+    continued = grid.transient_continued[iv_axis, ir_axis].max(axis=-1)
+    fresh = grid.transient_fresh[iv_axis, ir_axis].max(axis=-1)
+    lane_engine = lane_coefficients(model, param) is not None
+    n_dirs = len(directions)
+    if verify and chunks is not None and chunks > 1 and overlap < 1:
+        raise ParameterError("overlap = 0 leaves the seams of a chunked continuation unchecked: give overlap >= 1")
+    plan = layout.chain_plan((steps_axis * (continued + n_record)).astype(float),
+                             (steps_axis * (fresh + n_record)).astype(float), n_dirs, n_lanes, int(overlap),
+                             devices.count_for(n_dirs * n_axis), lane_engine,
+                             pieces=None if chunks is None else int(max(1, min(chunks, n_axis))), parallel=parallel)
+    rows = [np.concatenate([c.lead, c.core]) for c in plan]
+    L = max(r.size for r in rows)
+    zero = np.zeros(_state_like(model).shape)
+    statics = (param, n_record, samples, lyapunov)
+
+    def run(which, starts, merge, report):
+        """Run the chains `which` (indices into plan, -1: a chain that does not run), dealt in that order over
+        the devices; starts: None (fresh, with its lead) or, per chain, its predecessor's end (y, phase, ok)
+        at the point before its core (then its core alone). Returns per chain (host arrays by name, end states, end phases)."""
+        n = len(which)
+        axis_idx = np.zeros((n, L), int)
+        keep = np.zeros((n, L), bool)
+        pad = np.ones((n, L), bool)
+        y0 = np.zeros((n, n_lanes) + zero.shape)
+        ph0 = np.zeros((n, n_lanes))
+        fresh0 = np.ones((n, n_lanes), bool)
+        for i, j in enumerate(which):
+            if j < 0:
+                continue
+            c = plan[j]
+            if starts is None or starts[i] is None:
+                r, k = rows[j], np.concatenate([np.zeros(c.lead.size, bool), np.ones(c.core.size, bool)])
+            else:
+                r, k = c.core, np.ones(c.core.size, bool)
+                y0[i], ph0[i], ok = starts[i]
+                fresh0[i] = ~ok
+            axis_idx[i, : r.size], axis_idx[i, r.size :] = r, r[-1]
+            keep[i, : r.size], pad[i, : r.size] = k, False
+        iv, ir = indices(axis_idx)
+        steps = grid.steps[iv, ir].max(axis=-1)
+        transient = grid.transient_continued[iv, ir].max(axis=-1)
+        first = np.array([starts is None or starts[i] is None for i in range(n)])  # from the initial state
+        transient[first, 0] = grid.transient_fresh[iv[first, 0], ir[first, 0]].max(axis=-1)
+        steps[pad], transient[pad] = 1, 0  # padding after a short chain's end: a cheap point, discarded
+        start = (jnp.asarray(y0), jnp.asarray(ph0), jnp.asarray(fresh0), jnp.asarray(np.asarray(which) >= 0))
+        n_dev = devices.count_for(n)
+        out, y_end, ph_end = devices.map_blocks(
+            lambda m, u: _continuation(m, *statics, bool(report and live), merge, *u), model,
+            (grid.leaves(iv, ir), jnp.asarray(steps), jnp.asarray(transient), jnp.asarray(keep, dtype=jnp.int32), start),
+            n_dev=n_dev)
+        return _as_dict(out), np.asarray(y_end), np.asarray(ph_end), axis_idx, keep
+
+    # the first pass: every chain from the initial state, dealt by its work so that the devices finish together
+    work = np.array([float((steps_axis[r] * (continued[r] + n_record)).sum()) for r in rows])
+    deal = devices.balance(len(plan), work, n_dev=devices.count_for(len(plan)))
+    out, y_end, ph_end, axis_idx, keep = run(deal, None, True, True)
+    slot = {int(j): i for i, j in enumerate(deal) if j >= 0}  # chain -> its first slot
+
+    def take(arrays, i):
+        return {name: a[i] for name, a in arrays.items()}
+
+    per_chain = [dict(out=take(out, slot[j]), y=y_end[slot[j]], phase=ph_end[slot[j]], axis=axis_idx[slot[j]],
+                      keep=keep[slot[j]]) for j in range(len(plan))]
+    settled = [c.predecessor < 0 for c in plan]
+    recomputed, passes = 0, 1
+    movable = [j for j, c in enumerate(plan) if c.predecessor >= 0]
+    while verify and not all(settled):
+        # seams first: a chain whose predecessor is settled and agrees with it over the overlap is settled too
+        changed = True
+        while changed:
+            changed = False
+            for j, c in enumerate(plan):
+                if not settled[j] and settled[c.predecessor] and c.lead.size and \
+                        _seam_agrees(model, per_chain[c.predecessor], per_chain[j], c.lead, n_record, lyapunov,
+                                     attractor_tolerance):
+                    settled[j] = changed = True
+        again = [j for j, c in enumerate(plan) if not settled[j] and settled[c.predecessor]]
+        if not again:
+            continue
+        again = [int(j) for j in devices.agree(np.array(again))]
+        # the chains to run again, from their settled predecessors' end states, in one program of fixed shape
+        # (every chain that has a predecessor has a slot, those not run cost nothing), dealt by their work
+        n_dev = devices.count_for(len(movable))
+        width = -(-len(movable) // n_dev)
+        lists = [[] for _ in range(n_dev)]
+        load = np.zeros(n_dev)
+        for j in sorted(again, key=lambda j: -work[j]):
+            d = int(np.argmin(np.where([len(b) < width for b in lists], load, np.inf)))
+            lists[d].append(j)
+            load[d] += work[j]
+        order = [j for b in lists for j in b + [-1] * (width - len(b))]
+        starts = []
+        for j in order:
+            if j < 0:
+                starts.append(None)
+                continue
+            p = per_chain[plan[j].predecessor]
+            last = int(np.nonzero(p["keep"])[0][-1])  # the predecessor's last point: the one before this core
+            starts.append((p["y"][last], p["phase"][last], np.asarray(p["out"]["finite"][last], bool)))
+        out, y_end, ph_end, axis_idx, keep = run(order, starts, False, False)
+        for i, j in enumerate(order):
+            if j >= 0:
+                per_chain[j] = dict(out=take(out, i), y=y_end[i], phase=ph_end[i], axis=axis_idx[i], keep=keep[i])
+                settled[j] = True
+        recomputed += len(again)
+        passes += 1
     res = {}
-    sel = np.nonzero(keep)
-    d_idx = np.asarray(dirs)[sel[0]]
-    for name, a in out.items():
-        dst = np.zeros((len(directions), n_v, n_r) + a.shape[3:], dtype=a.dtype)
-        dst[d_idx[:, None], iv[sel], ir[sel]] = a[sel]
-        res[name] = dst
-    return res
+    for j, c in enumerate(plan):
+        pc = per_chain[j]
+        sel = np.nonzero(pc["keep"])[0]
+        iv, ir = indices(pc["axis"][sel])
+        for name, a in pc["out"].items():
+            if name not in res:
+                res[name] = np.zeros((n_dirs, n_v, n_r) + a.shape[2:], dtype=a.dtype)
+            res[name][c.direction, iv, ir] = a[sel]
+    facts = dict(chain_pieces=len(plan) // n_dirs, seams_recomputed=recomputed, chain_passes=passes)
+    return res, facts
+
+
+def _seam_agrees(model, before: dict, after: dict, lead: np.ndarray, n_record, lyapunov, tolerance) -> bool:
+    """Whether chain `after`'s lead points (axis indices `lead`) are on the attractor chain `before` has at them,
+    in every lane: the same regime (`dataset.point_regimes`) and one attractor by the ensemble's quantile test
+    (`classify.count_attractors` with `tolerance`); two diverged points agree."""
+    pos_a = [int(np.nonzero((after["axis"] == a) & ~after["keep"])[0][0]) for a in lead]
+    pos_b = [int(np.nonzero((before["axis"] == a) & before["keep"])[0][0]) for a in lead]
+    pick = lambda d, pos: {k: v[pos] for k, v in d["out"].items()}  # noqa: E731  (points, lanes, ...)
+    ra, rb = pick(after, pos_a), pick(before, pos_b)
+    regime_a = point_regimes(model, ra, n_record, lyapunov)[0]
+    regime_b = point_regimes(model, rb, n_record, lyapunov)[0]
+    if np.any(regime_a != regime_b):
+        return False
+    ok_a, ok_b = np.asarray(ra["finite"], bool), np.asarray(rb["finite"], bool)
+    for idx in np.ndindex(ok_a.shape):
+        if not (ok_a[idx] or ok_b[idx]):
+            continue
+        runs = np.stack([ra["poincare"][idx], rb["poincare"][idx]])
+        if classify.count_attractors(runs, np.array([ok_a[idx], ok_b[idx]]), tolerance)[0] != 1:
+            return False
+    return True
