@@ -55,6 +55,11 @@ def test_first_gear_names_its_mesh_xm1(tmp_path):
         (["simulate", "--rpm", "4000", "--steps", "100", "--out", "x.nc"], "must be a positive multiple of samples_per_period"),
         (["simulate", "--rpm", "4000", "--out", "x.nc", "--plot", "x.bmp"], "unknown image type"),
         (["params", "--set", "motor_inertia=0"], "motor_inertia = 0.0 kg m^2 is not allowed"),
+        (["bifurcation", "--rpm", "3000:3600:3", "--settle", "maybe", "--out", "x.nc"], "--settle maybe is not allowed"),
+        (["bifurcation", "--rpm", "3000:3600:3", "--chain", "sequential", "--out", "x.nc"],
+         "--chain is for continuation sweeps"),
+        (["bifurcation", "--rpm", "3000:3600:3", "--sweep", "both", "--chunks", "2", "--overlap", "0", "--out", "x.nc"],
+         "--overlap 0 leaves the seams of a chunked continuation unchecked"),
     ],
 )
 def test_user_mistakes_give_one_line(args, message, capsys, tmp_path, monkeypatch):

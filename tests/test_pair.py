@@ -37,7 +37,7 @@ def test_simulation_is_the_closed_form_non_impact_response():
 
 def test_simulation_equals_the_sweep_engine():
     ds = simulate_pair(LINEAR)
-    sw = bifurcation(GearPair(LINEAR), param="frequency", values=[0.5], sweep="independent")
+    sw = bifurcation(GearPair(LINEAR), param="frequency", values=[0.5], sweep="independent", settle=False)
     assert float(sw["ppv_X"].values[0]) == pytest.approx(float(ds["ppv_X"]), rel=1e-12)
     model = GearPair(LINEAR)
     (J,), (ok,), _ = objectives.band_values(model, objectives.make_band(model), "ppv_X")

@@ -206,3 +206,19 @@ def test_bad_chains_are_refused(kwargs, message):
         bifurcation(GearPair(PAIR), param="frequency", values=FREQ[:6], sweep="forward", **kwargs)
 
 
+
+
+@pytest.mark.slow
+def test_first_gear_chains_cut_across_its_hysteresis_band_follow_the_one_chain_both_ways():
+    """1st gear, 12300-14100 rpm: the band between the folds at 12578 and 13712 rpm (docs/validation.md), where a
+    piece started from the static equilibrium may sit on the other branch: every point keeps the one chain's regime."""
+    kw = dict(gear=1, rpm=np.linspace(12300.0, 14100.0, 16), sweep="both")
+    one = bifurcation(chain="sequential", **kw)
+    cut = bifurcation(chunks=4, **kw)
+    assert cut.attrs["chain_pieces"] == 4 and cut.attrs["seams_recomputed"] >= 1
+    assert one.attrs["chain_pieces"] == 1 and one.attrs["seams_recomputed"] == 0
+    np.testing.assert_array_equal(cut["regime"].values, one["regime"].values)
+    jump = np.abs(np.diff(one["ppv_Xm1"].values, axis=1)).max(axis=1)
+    assert np.all(jump > 1.0)  # each direction jumps between the branches (PPV 1.4 <-> 3.8 X)
+    periodic = np.char.startswith(one["regime"].values.astype(str), "periodic")
+    np.testing.assert_allclose(cut["ppv_Xm1"].values[periodic], one["ppv_Xm1"].values[periodic], rtol=1e-3)

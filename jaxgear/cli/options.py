@@ -151,4 +151,13 @@ PlotOpt = typer.Option(None, "--plot", help="Figure to write (PNG/PDF/SVG).")
 StrictOpt = typer.Option(False, "--strict", help="Kept for old scripts: a failed point always exits 3 now.")
 ParamOpt = typer.Option(None, "--param", help="A second axis: any numeric parameter.")
 ValuesOpt = typer.Option(None, "--values", help="Its values: A:B:N[:log] or one value.")
+SettleOpt = typer.Option("on", "--settle", help="on: a point's transient ends once its Poincare section repeats "
+                         "(a whole orbit, to 1e-8); off: every point runs the whole transient.")
 OverwriteOpt = typer.Option(False, "--overwrite", help="Replace outputs that exist (otherwise an existing file is refused).")
+
+
+def settle_flag(value: str) -> bool:
+    """--settle on|off as a bool (a one-line refusal otherwise)."""
+    if value not in ("on", "off"):
+        raise ParameterError(f"--settle {value} is not allowed: on (a transient ends once settled) or off")
+    return value == "on"

@@ -9,8 +9,8 @@ from typing import Optional
 import typer
 
 from jaxgear.cli.options import (MAX_AXIS_POINTS, ConfigOpt, GearOpt, ModelOpt, OutOpt, OverwriteOpt, ParamOpt,
-                                 PeriodsOpt, PlotOpt, SetOpt, StepsOpt, StrictOpt, TransientOpt, ValuesOpt,
-                                 check_image, load_model, parse_axis)
+                                 PeriodsOpt, PlotOpt, SetOpt, SettleOpt, StepsOpt, StrictOpt, TransientOpt, ValuesOpt,
+                                 check_image, load_model, parse_axis, settle_flag)
 from jaxgear.cli.bounds import check_axes, check_continuation, check_speeds
 from jaxgear.cli.results import FIG, NC, draw, failed, leader, model_file, progress_shown, speeds_of, writing
 from jaxgear.errors import ParameterError
@@ -36,6 +36,7 @@ def bifurcation(
     overlap: int = typer.Option(2, "--overlap", help="Continuation: points each piece starts early, compared with "
                                 "the previous piece's at the seam (then discarded)."),
     members: int = typer.Option(8, "--members", help="Ensemble: perturbed runs per point."),
+    settle: str = SettleOpt,
     out: Path = OutOpt,
     plot: Optional[Path] = PlotOpt,
     strict: bool = StrictOpt,
@@ -46,6 +47,7 @@ def bifurcation(
     from jaxgear.io import write_netcdf
     from jaxgear.studies.sweep import bifurcation as run
 
+    settled = settle_flag(settle)
     m = load_model(model, config, set_, gear=gear)
     check_image(plot)
     if chunks is not None and sweep not in ("forward", "backward", "both"):
@@ -67,7 +69,7 @@ def bifurcation(
                   kinds={"--out": NC, "--plot": FIG}):
         ds = run(m, rpm=speeds, param=param, values=axis, sweep=sweep, transient=transient_periods, periods=periods,
                  steps=steps, chain=chain, chunks=chunks, overlap=overlap, members=members, lyapunov=lyapunov,
-                 progress=progress_shown())
+                 settle=settled, progress=progress_shown())
         write_netcdf(ds, out)
         typer.echo(f"{ds.attrs['n_points']} points ({sweep}) in {ds.attrs['elapsed_s']:.1f} s; "
                    f"{ds.attrs['n_failed']} failed; wrote {out}")
@@ -86,6 +88,7 @@ def lyapunov_command(
     transient_periods: Optional[int] = TransientOpt,
     periods: Optional[int] = typer.Option(None, "--periods", help="Periods the exponent is averaged over."),
     steps: Optional[int] = StepsOpt,
+    settle: str = SettleOpt,
     out: Path = OutOpt,
     plot: Optional[Path] = PlotOpt,
     strict: bool = StrictOpt,
@@ -94,8 +97,7 @@ def lyapunov_command(
     """Maximal Lyapunov exponent over speeds and/or a parameter (every point from the initial state)."""
     bifurcation(model=model, gear=gear, rpm=rpm, sweep="independent", param=param, values=values, config=config,
                 set_=set_, transient_periods=transient_periods, periods=periods, steps=steps, chain="auto", chunks=None,
-                overlap=2,
-                members=1, out=out, plot=plot, strict=strict, lyapunov=True, overwrite=overwrite)
+                overlap=2, members=1, settle=settle, out=out, plot=plot, strict=strict, lyapunov=True, overwrite=overwrite)
 
 
 def continuation_command(
@@ -204,6 +206,7 @@ def chaos_map(
     out: Path = OutOpt,
     plot: Optional[Path] = typer.Option(None, "--plot", help="Colour map of the exponent, chaotic region outlined."),
     strict: bool = StrictOpt,
+    settle: str = SettleOpt,
     chunk: Optional[int] = typer.Option(None, "--chunk", help="Values of the parameter per stored chunk (default: rows of about 4096 points)."),
     resume: bool = typer.Option(False, "--resume", help="Continue an interrupted map from its stored chunks (the zarr store <out>.zarr)."),
     overwrite: bool = OverwriteOpt,
@@ -217,6 +220,7 @@ def chaos_map(
     from jaxgear.models.base import check_distinct
     from jaxgear.studies.sweep import bifurcation as sweep
 
+    settled = settle_flag(settle)
     m = load_model(model, config, set_, gear=gear)
     check_image(plot)
     speeds = speeds_of(rpm)
@@ -236,10 +240,11 @@ def chaos_map(
 
     def run(part):
         return sweep(m, rpm=speeds, param=param, values=part, sweep="independent", transient=transient_periods,
-                     periods=periods, steps=steps, lyapunov=True, progress=progress_shown())
+                     periods=periods, steps=steps, lyapunov=True, settle=settled, progress=progress_shown())
 
     settings = dict(model=m.name, options=m.options(), rpm=None if speeds is None else speeds.tolist(), param=param,
-                    transient=transient_periods, periods=periods, steps=steps, params=m.params.to_dict())
+                    transient=transient_periods, periods=periods, steps=steps, params=m.params.to_dict(),
+                    settle=settled)
     per_row = 1 if speeds is None else len(speeds)
     if chunk is None:
         chunk = max(1, math.ceil(CHUNK_POINTS / per_row))

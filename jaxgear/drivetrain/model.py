@@ -345,6 +345,10 @@ class DrivetrainModel(Model):
         z_g = self.structure().meshes[0].gear_teeth
         return z_g * math.ceil(max(300, 4 * z_g) / z_g)
 
+    def settle_history(self) -> int:
+        """Orbits of up to one turn of the gear of the first mesh (z_g periods): its response repeats per turn."""
+        return int(self.structure().meshes[0].gear_teeth)
+
     # --- descriptions ---------------------------------------------------------------------
 
     def options(self) -> dict:

@@ -14,6 +14,7 @@ All step with a `Stepper` (diffrax solver, stepped by hand) inside `lax.fori_loo
 Loops:
 
 * `advance`: n steps, the end state (transients).
+* `settle`: a transient of whole periods that ends once the section repeats (or at its maximum).
 * `record`: whole periods with everything above; the engine of `simulate`, every sweep and
   the exponents.
 * `moments`: transient + record as one reverse-differentiable loop (static bounds, a
@@ -35,7 +36,7 @@ from jaxgear.integrate import running
 from jaxgear.integrate.running import Moments
 from jaxgear.integrate.step import Stepper
 
-__all__ = ["advance", "record", "Record", "moments", "switched"]
+__all__ = ["advance", "settle", "record", "Record", "moments", "switched"]
 
 
 def _hold(go, new, old):
@@ -44,23 +45,70 @@ def _hold(go, new, old):
     return jax.tree_util.tree_map(lambda a, b: jnp.where(go, a, b) if a.shape[-1:] == go.shape else a, new, old)
 
 
-def advance(f: Callable, args, y, t0, h, n, solver_name: str = "rk4"):
-    """Take `n` (may be traced) fixed steps of size h from (t0, y); returns y(t0 + n h).
+def advance(f: Callable, args, y, t0, h, n, solver_name: str = "rk4", first=0):
+    """Take `n` (may be traced) fixed steps of size h from (t0 + first h, y); returns y(t0 + (first + n) h).
 
     In the lane-major layout (y (m, L)) `n` may be (L,), one count per lane (a ragged batch):
     the loop runs to the longest and each lane holds its state once its own count is done, so
-    every lane takes exactly the steps it would take alone.
+    every lane takes exactly the steps it would take alone. `first` (the steps taken before, may
+    be traced): a transient taken piecewise forms each step's time as one taken whole does.
     """
     stepper = Stepper(f, args, solver_name)
-    state = stepper.init(t0, y, h)
+    state = stepper.init(t0 + first * h, y, h)
     ragged = jnp.ndim(n) > 0
 
     def body(i, carry):
         y, state = carry
-        new = stepper.take(t0 + i * h, y, h, state)
+        new = stepper.take(t0 + (first + i) * h, y, h, state)
         return _hold(i < n, new, carry) if ragged else new
 
     return jax.lax.fori_loop(0, jnp.max(n) if ragged else n, body, (y, state))[0]
+
+
+def settle(f: Callable, args, y, t0, period, steps, n_max, *, observe: Callable, history: int, tol: float,
+           lanes: bool = False, rate_factor=1.0, solver_name: str = "rk4"):
+    """A transient of at most `n_max` whole periods (may be traced; (L,) with `lanes`) that ends once settled.
+
+    After each period p (`advance` over one period from t0 + p T) the section
+    s_p = (value, rate * rate_factor * T) of `observe` (dimensionless where the observables are)
+    is compared with the last `history` sections: for each n = 1..history, run_n counts the
+    consecutive periods with max |s_p - s_{p-n}| <= tol (1 + max |s_p|). The transient is settled
+    once run_n >= n for some n: one whole orbit of n periods has repeated within `tol`. A point
+    that never settles runs `n_max` periods, as a fixed transient would.
+
+    With `lanes` (y (n, L)), each lane settles on its own and is held from then on (its state and
+    count kept); the loop ends when every lane has settled or reached its own `n_max`.
+    Returns (y, periods run) ((L,) with lanes).
+    """
+    h = period / steps
+    width = y.shape[-1:] if lanes else ()
+    orbit = jnp.arange(1, history + 1).reshape((history,) + (1,) * len(width))
+
+    def section(t, y):
+        value, rate = observe(t, y, args)
+        return jnp.concatenate([value, rate * rate_factor * period])
+
+    def body(carry):
+        p, y, past, run, done, used = carry
+        y_new = advance(f, args, y, t0, h, steps, solver_name, first=p * steps)  # the times a fixed transient has
+        y = jnp.where(done, y, y_new) if lanes else y_new
+        s = section(t0 + (p + 1) * period, y)
+        scale = 1.0 + jnp.max(jnp.abs(s), axis=0)
+        repeats = (jnp.max(jnp.abs(s[None] - past), axis=1) <= tol * scale) & (orbit <= p + 1)
+        run = jnp.where(repeats, run + 1, 0)
+        now = done | jnp.any(run >= orbit, axis=0) | (p + 1 >= n_max)
+        used = jnp.where(done, used, p + 1)
+        past = jnp.concatenate([s[None], past[:-1]])
+        return p + 1, y, past, run, now, used
+
+    s0 = section(t0, y)
+    past = jnp.broadcast_to(s0, (history,) + s0.shape)
+    start = jnp.zeros(width, bool) | (n_max <= 0)
+    init = (jnp.zeros((), jnp.int32), y, past, jnp.zeros((history,) + width, jnp.int32), start,
+            jnp.zeros(width, jnp.int32))
+    cond = lambda c: ~jnp.all(c[4])  # noqa: E731
+    _, y, _, _, _, used = jax.lax.while_loop(cond, body, init)
+    return y, used
 
 
 class Record(eqx.Module):

@@ -255,6 +255,11 @@ class Model(eqx.Module):
         """Periods recorded (at least 3: the section needs a sequence)."""
         return int(self.record)
 
+    def settle_history(self) -> int:
+        """The longest orbit, in forcing periods, that a settling transient looks for (`integrate.settle`): an
+        orbit of n <= this many periods ends the transient once it has repeated whole (default 8)."""
+        return 8
+
     # --- exponents ------------------------------------------------------------------------
 
     def tangent_start(self, args) -> Float[Array, " n"]:

@@ -739,6 +739,10 @@ class TwoSpeed(Model):
         z_g = getattr(self.params, f"gear_teeth_{self.gear}")
         return z_g * math.ceil(max(300, 4 * z_g) / z_g)
 
+    def settle_history(self) -> int:
+        """Orbits of up to one turn of the gear of the engaged mesh (z_g periods): its response repeats per turn."""
+        return int(getattr(self.params, f"gear_teeth_{self.gear}"))
+
     def tangent_start(self, args: TwoSpeedArrays):
         """Along the active mesh's gradient (one backlash of x_mn)."""
         return jnp.concatenate([args.G[0] / jnp.sum(args.G[0] ** 2) * args.backlash, jnp.zeros(N_DOF)])

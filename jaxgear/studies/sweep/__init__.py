@@ -87,7 +87,7 @@ def bifurcation(model=None, *, gear: int | None = None, rpm=None, param: str | N
                 steps: int | None = None, chain: str = "auto", chunks: int | None = None, overlap: int = 2,
                 members: int = 8,
                 seed: int = 0, batch_size: int = 128, attractor_tolerance: float = 0.1,
-                lyapunov: bool = False, progress: bool = False) -> xr.Dataset:
+                lyapunov: bool = False, settle: bool = True, progress: bool = False) -> xr.Dataset:
     """Bifurcation data of a model over its speed axis (`rpm`) and/or values of parameter `param`.
 
     `model` is a `Model`, parameters of a registered model, a model name or None (the twospeed
@@ -109,6 +109,11 @@ def bifurcation(model=None, *, gear: int | None = None, rpm=None, param: str | N
     'sequential' one chain per direction; `overlap` (>= 1 with pieces) points are compared at each
     seam. The dataset's attributes `chain_pieces`, `seams_recomputed` and `chain_passes` say what ran.
 
+    `settle` (default): a point's transient ends once its Poincare section repeats, one whole orbit
+    of up to `model.settle_history()` periods within `modes.SETTLE_TOLERANCE` (`integrate.settle`);
+    a point that does not settle runs the whole transient. The record is as long either way.
+    `transient_periods` says how many periods each point ran. `settle=False`: the fixed transient.
+
     `progress`: show the points done, rate and ETA on stderr (`jaxgear.progress`; a live bar in
     a terminal or notebook, else one line at the end). The numbers do not depend on it.
     """
@@ -122,6 +127,8 @@ def bifurcation(model=None, *, gear: int | None = None, rpm=None, param: str | N
     batch_size = check_integer("batch_size", batch_size, 1)
     seed = check_integer("seed", seed, None)
     chunks = None if chunks is None else check_integer("chunks", chunks, 1)
+    if not isinstance(settle, (bool, np.bool_)):
+        raise ParameterError(f"settle = {settle!r} is not allowed: True (a transient ends once settled) or False")
     if chain not in CHAINS:
         raise ParameterError(f"chain = {chain!r} is not a way to run a continuation: choose one of {', '.join(CHAINS)}")
     if chunks is not None and chunks > 1 and chain == "sequential":
@@ -146,12 +153,13 @@ def bifurcation(model=None, *, gear: int | None = None, rpm=None, param: str | N
     work = float(np.sum(grid.steps * (grid.transient_fresh + n_record))) * n_dir * K
     check_work(work, f"a sweep of {n_dir * n_r * n_v * K} points", "fewer points, --steps, --transient-periods or --periods")
     traced = model.float64()
+    history = int(model.settle_history()) if settle else 0
     started = time.perf_counter()
     label = f"{sweep} sweep" + (" with Lyapunov exponents" if lyapunov else "")
     with Progress(label, n_dir * n_r * n_v * K, enabled=progress) as bar:
         if sweep in ("independent", "ensemble"):
             res = run_independent(traced, param, grid, n_record, samples_per_period, K, seed, batch_size, lyapunov,
-                                  bar.live)
+                                  bar.live, history)
             if sweep == "independent":
                 res = {k: a[:, :, :, 0] for k, a in res.items()}
             directions = None
@@ -160,11 +168,13 @@ def bifurcation(model=None, *, gear: int | None = None, rpm=None, param: str | N
             along_speed = n_r > 1 or n_v == 1
             res, facts = run_chains(traced, param, grid, n_record, samples_per_period, directions, along_speed,
                                     chunks, overlap, lyapunov, bar.live, attractor_tolerance,
-                                    parallel={"auto": None, "parallel": True, "sequential": False}[chain])
+                                    parallel={"auto": None, "parallel": True, "sequential": False}[chain],
+                                    settle=history)
         if not bar.live:  # the one line at the end counts them all
             bar.advance(n_dir * n_r * n_v * K)
     elapsed = time.perf_counter() - started
     ds = sweep_dataset(model, grid, param, res, sweep, directions, n_record, elapsed, attractor_tolerance, lyapunov)
+    ds.attrs["settle_history"] = history
     if directions is not None:
         ds.attrs.update(facts)
     return ds

@@ -197,6 +197,10 @@ def sweep_dataset(model: Model, grid: Grid, param, res: dict, sweep, directions,
     data["period"] = (dims, shape(period), {"units": "1",
                                             "long_name": "period of the Poincare sequence in forcing periods (0: none)"})
     data["status"] = (dims, shape(status).astype(str), {"long_name": "ok | diverged"})
+    if "transient" in res:
+        data["transient_periods"] = (dims, shape(np.asarray(res["transient"])),
+                                     {"units": "1", "long_name": "forcing periods of transient run (fewer than the "
+                                      "maximum where the section settled)"})
     if ensemble:
         K = ok.shape[-1]
         flat_runs = Y.reshape((-1, K) + Y.shape[-2:])

@@ -41,6 +41,22 @@ class PointResult(eqx.Module):
     moments: Moments  # of the observables over every step of the record (and whether all were finite)
     log_stretch: Float[Array, " P"]  # per-period log growth of the tangent ((0,) without Lyapunov)
     period: Float[Array, ""]  # stroboscopic period (units of t)
+    transient: Array  # periods of transient run (fewer than asked where the section settled)
+
+
+# A transient settles once one whole orbit of its section repeats within this, relative to 1 + the section's
+# size (the observables' own, dimensionless scale): far below what a PPV or RMS can tell (1e-5 relative)
+SETTLE_TOLERANCE = 1e-8
+
+
+def _transient(field, args, y0, t0, T, steps, n_transient, settle: int, lanes=False, observe=None, factor=1.0):
+    """The transient: `n_transient` whole periods, or with `settle` > 0 until the section repeats
+    (`integrate.settle`, orbits of up to `settle` periods looked for: the model's `settle_history`, taken on the
+    host). Returns (state, periods run)."""
+    if not settle:
+        return integrate.advance(field, args, y0, t0, T / steps, n_transient * steps), n_transient
+    return integrate.settle(field, args, y0, t0, T, steps, n_transient, observe=observe, history=int(settle),
+                            tol=SETTLE_TOLERANCE, lanes=lanes, rate_factor=factor)
 
 
 def _start(model: Model, param, x, y_start, phase_start, fresh, key):
@@ -56,7 +72,7 @@ def _start(model: Model, param, x, y_start, phase_start, fresh, key):
 
 
 def point(model: Model, param, n_record, samples, x, y_start, phase_start, fresh, steps, n_transient, key=None,
-          lyapunov=False):
+          lyapunov=False, settle: int = 0):
     """One operating point: set its leaves, assemble, (re)start, transient, record. Pure; vmapped and scanned.
 
     `steps` should not be batched under `vmap` (a loop whose trip count differs between lanes
@@ -65,14 +81,14 @@ def point(model: Model, param, n_record, samples, x, y_start, phase_start, fresh
     """
     m, args, y0, t0, rate = _start(model, param, x, y_start, phase_start, fresh, key)
     T = m.period(args)
-    h = T / steps
-    y = integrate.advance(m.vector_field, args, y0, t0, h, n_transient * steps)
+    y, ran = _transient(m.vector_field, args, y0, t0, T, steps, n_transient, settle, observe=m.observe,
+                        factor=m.rate_factor(args))
     tangent = dict(tangent=m.tangent_start(args), project=lambda v: m.tangent_project(v, args),
                    norm=lambda v: m.tangent_norm(v, args)) if lyapunov else {}
-    rec = integrate.record(m.vector_field, args, y, t0 + n_transient * T, T, steps, n_record, observe=m.observe,
+    rec = integrate.record(m.vector_field, args, y, t0 + ran * T, T, steps, n_record, observe=m.observe,
                            samples=samples, bound=m.bound, rate_factor=m.rate_factor(args), **tangent)
     logs = rec.log_stretch if lyapunov else jnp.zeros(0)
-    out = PointResult(rec.poincare, rec.poincare_rate, rec.moments, logs, T)
+    out = PointResult(rec.poincare, rec.poincare_rate, rec.moments, logs, T, jnp.asarray(ran))
     return out, rec.final_state, rec.final_time * rate, rec.finite
 
 
@@ -91,7 +107,7 @@ def lane_coefficients(model: Model, param) -> tuple[str, ...] | None:
 
 
 def lane_points(model: Model, param, n_record, samples, coefficients, x, y_start, phase_start, fresh, steps,
-                n_transient, key=None, lyapunov=False):
+                n_transient, key=None, lyapunov=False, settle: int = 0):
     """`vmap(point)` of a batch (leaves of x, y_start (L, n), ... with a leading lane axis) in the lane-major layout.
 
     Each point is set up as `point` sets it up (vmapped: assembly, initial state, period); the
@@ -108,18 +124,19 @@ def lane_points(model: Model, param, n_record, samples, coefficients, x, y_start
 
     args, forms, y0, t0, T, rate, v0, factor = jax.vmap(setup)(x, y_start, phase_start, fresh, key)
     batch = integrate.lanes.pack(forms, coefficients)
-    h = T / steps
-    y = integrate.advance(integrate.lanes.field, batch, y0.T, t0, h, n_transient * steps)
+    y, ran = _transient(integrate.lanes.field, batch, y0.T, t0, T, steps, n_transient, settle, lanes=True,
+                        observe=integrate.lanes.observe, factor=factor)
     tangent = {}
     if lyapunov:
         per_lane = lambda fn: lambda v: jax.vmap(fn, in_axes=(1, 0), out_axes=1)(v, args)  # noqa: E731
         tangent = dict(tangent=v0.T, project=per_lane(model.tangent_project), norm=per_lane(model.tangent_norm))
-    rec = integrate.record(integrate.lanes.field, batch, y, t0 + n_transient * T, T, steps, n_record,
+    rec = integrate.record(integrate.lanes.field, batch, y, t0 + ran * T, T, steps, n_record,
                            observe=integrate.lanes.observe, samples=samples, bound=model.bound, lanes=True,
                            rate_factor=factor, **tangent)
     first = lambda a: jnp.moveaxis(a, -1, 0)  # noqa: E731  lanes back to the leading axis
     logs = first(rec.log_stretch) if lyapunov else jnp.zeros((T.shape[0], 0))
-    out = PointResult(first(rec.poincare), first(rec.poincare_rate), jax.tree_util.tree_map(first, rec.moments), logs, T)
+    out = PointResult(first(rec.poincare), first(rec.poincare_rate), jax.tree_util.tree_map(first, rec.moments), logs, T,
+                      jnp.broadcast_to(ran, T.shape))
     return out, rec.final_state.T, rec.final_time * rate, rec.finite
 
 
@@ -136,7 +153,7 @@ def _report(live, count, out):
 
 
 @eqx.filter_jit
-def _independent(model, param, n_record, samples, lyapunov, live, parts):
+def _independent(model, param, n_record, samples, lyapunov, settle, live, parts):
     """One device's share. parts: one (xs, steps, transient, keys, points) per batch width, xs leaves,
     steps and transient (batches, B), points (batches,) the real ones in each: lax.map over the
     batches. A batch of a model with a lane form runs in the lane engine (ragged: each member its
@@ -155,11 +172,11 @@ def _independent(model, param, n_record, samples, lyapunov, live, parts):
             if width == 1:
                 n, tr = n[0], tr[0]  # scalar bounds: the plain loops, nothing held
             out = lane_points(model, param, n_record, samples, coefficients, x, y_zero, jnp.zeros(width),
-                              jnp.ones(width, bool), n, tr, keys, lyapunov)[0]
+                              jnp.ones(width, bool), n, tr, keys, lyapunov, settle)[0]
         else:
             def one(x1, tr1, k1):
                 k1 = None if k1 is None else jax.random.wrap_key_data(k1)
-                return point(model, param, n_record, samples, x1, zero, 0.0, True, n[0], tr1, k1, lyapunov)[0]
+                return point(model, param, n_record, samples, x1, zero, 0.0, True, n[0], tr1, k1, lyapunov, settle)[0]
 
             out = jax.vmap(one)(x, tr, key)
         _report(live, count, out)
@@ -169,7 +186,7 @@ def _independent(model, param, n_record, samples, lyapunov, live, parts):
 
 
 @eqx.filter_jit
-def _continuation(model, param, n_record, samples, lyapunov, live, merge, xs, steps, transient, kept, start):
+def _continuation(model, param, n_record, samples, lyapunov, settle, live, merge, xs, steps, transient, kept, start):
     """One device's chains of continuation: xs leaves (chains, L, lanes); steps, transient (chains, L);
     kept (chains, L) the points of each position that are the sweep's (for the progress bar); start:
     (y (chains, lanes, n), forcing phase (chains, lanes), fresh (chains, lanes), run (chains,)): where each
@@ -192,10 +209,11 @@ def _continuation(model, param, n_record, samples, lyapunov, live, merge, xs, st
             x, n, tr, count = pos
             if coefficients is not None:  # at every width: L = 1 too is faster than the point's field
                 out, y_end, phase_end, ok = lane_points(model, param, n_record, samples, coefficients, x, y_prev,
-                                                        phase_prev, restart, n, tr, lyapunov=lyapunov)
+                                                        phase_prev, restart, n, tr, lyapunov=lyapunov, settle=settle)
             else:
                 def one(x1, y1, ph1, fr1):
-                    return point(model, param, n_record, samples, x1, y1, ph1, fr1, n, tr, lyapunov=lyapunov)
+                    return point(model, param, n_record, samples, x1, y1, ph1, fr1, n, tr, lyapunov=lyapunov,
+                                 settle=settle)
 
                 out, y_end, phase_end, ok = jax.vmap(one)(x, y_prev, phase_prev, restart)
             _report(live, count, out)
@@ -227,12 +245,14 @@ def _continuation(model, param, n_record, samples, lyapunov, live, merge, xs, st
 
 def _as_dict(res: PointResult) -> dict[str, np.ndarray]:
     """Host arrays by name, the moments' fields (maximum, ..., finite) among them."""
-    out = {name: np.asarray(getattr(res, name)) for name in ("poincare", "poincare_rate", "log_stretch", "period")}
+    out = {name: np.asarray(getattr(res, name))
+           for name in ("poincare", "poincare_rate", "log_stretch", "period", "transient")}
     out.update({name: np.asarray(getattr(res.moments, name)) for name in Moments.__dataclass_fields__})
     return out
 
 
-def run_independent(model: Model, param, grid: Grid, n_record, samples, K, seed, batch_size, lyapunov, live=False):
+def run_independent(model: Model, param, grid: Grid, n_record, samples, K, seed, batch_size, lyapunov, live=False,
+                    settle: int = 0):
     """Every point (x K members) from the initial state; arrays (1, n_values, n_speeds, K, ...).
 
     `live`: report finished batches to the progress bar showing now (`jaxgear.progress.tick`)."""
@@ -255,7 +275,7 @@ def run_independent(model: Model, param, grid: Grid, n_record, samples, K, seed,
         points = jnp.asarray((b.members >= 0).sum(axis=1))
         parts.append((grid.leaves(iv[b.filled], ir[b.filled]), jnp.asarray(b.steps), jnp.asarray(b.transient), keys,
                       points))
-    statics = (param, n_record, samples, lyapunov, bool(live))
+    statics = (param, n_record, samples, lyapunov, int(settle), bool(live))
     outs = devices.map_blocks(lambda m, ps: _independent(m, *statics, ps), model, tuple(parts), n_dev=n_dev)
     res = {}
     for b, out in zip(plans, outs):
@@ -270,7 +290,7 @@ def run_independent(model: Model, param, grid: Grid, n_record, samples, K, seed,
 
 def run_chains(model: Model, param, grid: Grid, n_record, samples, directions, along_speed, chunks, overlap,
                lyapunov, live=False, attractor_tolerance: float = 0.1, parallel: bool | None = None,
-               verify: bool = True):
+               verify: bool = True, settle: int = 0):
     """Continuation along the sweep axis in each direction; (arrays (directions, n_values, n_speeds, ...), facts).
 
     The axis is cut into pieces of about equal work (`chunks` of them per direction, or as many as
@@ -279,7 +299,7 @@ def run_chains(model: Model, param, grid: Grid, n_record, samples, directions, a
     early from the initial state; at each seam those points are compared with the same points of the
     chain before it (`same_attractor`: the regime and the Poincare set's quantiles). Where they differ
     (a hysteresis band, coexisting attractors), the chain is run again from its predecessor's end state,
-    once that predecessor is itself settled, until every seam agrees: every point is then on the branch
+    once that predecessor is itself final, until every seam agrees: every point is then on the branch
     that one sequential chain follows. `facts`: pieces per direction, seams recomputed, passes.
 
     `live`: report each finished position of the first pass to the progress bar showing now. `verify` False
@@ -310,7 +330,7 @@ def run_chains(model: Model, param, grid: Grid, n_record, samples, directions, a
     rows = [np.concatenate([c.lead, c.core]) for c in plan]
     L = max(r.size for r in rows)
     zero = np.zeros(_state_like(model).shape)
-    statics = (param, n_record, samples, lyapunov)
+    statics = (param, n_record, samples, lyapunov, int(settle))
 
     def run(which, starts, merge, report):
         """Run the chains `which` (indices into plan, -1: a chain that does not run), dealt in that order over
@@ -360,24 +380,24 @@ def run_chains(model: Model, param, grid: Grid, n_record, samples, directions, a
 
     per_chain = [dict(out=take(out, slot[j]), y=y_end[slot[j]], phase=ph_end[slot[j]], axis=axis_idx[slot[j]],
                       keep=keep[slot[j]]) for j in range(len(plan))]
-    settled = [c.predecessor < 0 for c in plan]
+    final = [c.predecessor < 0 for c in plan]
     recomputed, passes = 0, 1
     movable = [j for j, c in enumerate(plan) if c.predecessor >= 0]
-    while verify and not all(settled):
-        # seams first: a chain whose predecessor is settled and agrees with it over the overlap is settled too
+    while verify and not all(final):
+        # seams first: a chain whose predecessor is final and agrees with it over the overlap is final too
         changed = True
         while changed:
             changed = False
             for j, c in enumerate(plan):
-                if not settled[j] and settled[c.predecessor] and c.lead.size and \
+                if not final[j] and final[c.predecessor] and c.lead.size and \
                         _seam_agrees(model, per_chain[c.predecessor], per_chain[j], c.lead, n_record, lyapunov,
                                      attractor_tolerance):
-                    settled[j] = changed = True
-        again = [j for j, c in enumerate(plan) if not settled[j] and settled[c.predecessor]]
+                    final[j] = changed = True
+        again = [j for j, c in enumerate(plan) if not final[j] and final[c.predecessor]]
         if not again:
             continue
         again = [int(j) for j in devices.agree(np.array(again))]
-        # the chains to run again, from their settled predecessors' end states, in one program of fixed shape
+        # the chains to run again, from their final predecessors' end states, in one program of fixed shape
         # (every chain that has a predecessor has a slot, those not run cost nothing), dealt by their work
         n_dev = devices.count_for(len(movable))
         width = -(-len(movable) // n_dev)
@@ -400,7 +420,7 @@ def run_chains(model: Model, param, grid: Grid, n_record, samples, directions, a
         for i, j in enumerate(order):
             if j >= 0:
                 per_chain[j] = dict(out=take(out, i), y=y_end[i], phase=ph_end[i], axis=axis_idx[i], keep=keep[i])
-                settled[j] = True
+                final[j] = True
         recomputed += len(again)
         passes += 1
     res = {}
