@@ -36,6 +36,7 @@ bench: venv
 	$(BIN)/python benchmarks/batch_width.py
 	$(BIN)/python benchmarks/simulate_cost.py
 	$(BIN)/python benchmarks/bifurcation_bench.py 1024
+	$(BIN)/python benchmarks/continuation_bench.py
 	$(BIN)/python benchmarks/gradient_bench.py
 	$(BIN)/python benchmarks/devices_bench.py
 	$(BIN)/python benchmarks/drivetrain_bench.py

@@ -1,5 +1,8 @@
 """Time to solution of the paper's Fig. 11 sweep, against a Python loop of `simulate` in the same process.
 
+The sweep is timed as one chain per direction with the fixed transient (the baseline of issue 27's
+items 1 and 2), then as the default (settled points stop early, verified pieces side by side).
+
     .venv/bin/python benchmarks/bifurcation_bench.py [N]     # default N = 1024 speeds, both directions
 
 Also: the cost of propagating the maximal Lyapunov exponent relative to the state-only sweep.
@@ -59,8 +62,14 @@ def main(n=1024):
     bifurcation(gear=gear, rpm=rpm[:4], sweep="both")
     compile_s = time.perf_counter() - started
     started = time.perf_counter()
-    ds = bifurcation(gear=gear, rpm=rpm, sweep="both")
+    ds = bifurcation(gear=gear, rpm=rpm, sweep="both", chain="sequential", settle=False)
     sweep_s = time.perf_counter() - started
+    # the default: settled points stop early and the chains run in verified pieces where the layout finds that
+    # quicker (its program has other shapes than the 4-speed warm-up's: its compile is inside this time)
+    started = time.perf_counter()
+    default = bifurcation(gear=gear, rpm=rpm, sweep="both")
+    default_s = time.perf_counter() - started
+    same = bool(np.array_equal(default["regime"].values, ds["regime"].values))
     steps = 2 * total_steps(p, gear, rpm)
     subset = rpm[:: max(1, n // 8)][:8]
     loop_baseline(p, gear, subset[:2])  # compile
@@ -80,7 +89,13 @@ def main(n=1024):
     lyap_s = time.perf_counter() - started
     rows = dict(
         sweep=dict(points=2 * n, seconds=sweep_s, steps=steps, us_per_step=1e6 * sweep_s / steps,
-                   compile_and_small_sweep_s=compile_s, failed=int(ds.attrs["n_failed"])),
+                   compile_and_small_sweep_s=compile_s, failed=int(ds.attrs["n_failed"]),
+                   how="one chain per direction, fixed transient"),
+        default=dict(seconds=default_s, speedup=sweep_s / default_s, pieces=int(default.attrs["chain_pieces"]),
+                     seams_recomputed=int(default.attrs["seams_recomputed"]), regimes_identical=same,
+                     regime_differences=int((default["regime"].values != ds["regime"].values).sum()),
+                     transient_periods_run=float(default["transient_periods"].values.sum()),
+                     transient_periods_fixed=float(ds["transient_periods"].values.sum())),
         python_loop_of_simulate=dict(points=len(subset), seconds=loop_s, steps=loop_steps,
                                      us_per_step=1e6 * loop_s / loop_steps),
         peak_rss_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
@@ -96,6 +111,10 @@ def main(n=1024):
     (out / "fig11.json").write_text(json.dumps(dict(meta=meta, fig11_both_directions=dict(n_speeds=n, **rows)), indent=1))
     print(f"Fig. 11 sweep, {n} speeds x 2 directions: {sweep_s:.1f} s ({rows['sweep']['us_per_step']:.2f} us/step, "
           f"{steps / 1e6:.1f} M steps); compile + 4-speed warm-up {compile_s:.1f} s")
+    d = rows["default"]
+    print(f"the default (settled points stop early, {d['pieces']} verified pieces per direction, "
+          f"{d['seams_recomputed']} seams recomputed): {default_s:.1f} s, {d['speedup']:.2f}x; "
+          f"regimes identical: {same} ({d['regime_differences']} differ)")
     print(f"Python loop of simulate: {rows['python_loop_of_simulate']['us_per_step']:.2f} us/step -> "
           f"{rows['extrapolated_loop_seconds_for_full_sweep']:.0f} s for the same sweep "
           f"(sweep is {rows['ratio_loop_over_sweep_per_step']:.2f}x faster per step)")

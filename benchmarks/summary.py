@@ -27,7 +27,7 @@ def _load(name):
     return json.loads(path.read_text()) if path.exists() else None
 
 
-def targets(compare, fig11, cost, devices=None, width=None, figures=None, drivetrain=None):
+def targets(compare, fig11, cost, devices=None, width=None, figures=None, drivetrain=None, continuation=None):
     """(what, measured, target, met) for each of the performance issue's targets that was measured."""
     rows = []
     if compare:
@@ -62,11 +62,22 @@ def targets(compare, fig11, cost, devices=None, width=None, figures=None, drivet
             if case in drivetrain["cases"]:
                 rows.append((f"described / hand-written transmission, {what} (speed, t_hand / t_described)",
                              drivetrain["cases"][case]["ratio"], ">= 0.95"))
+    if continuation:
+        for grid, what in (("make_run", "`make run` map, 400 points with the MLE"), ("fig07_09", "Figs. 7/9 grid"),
+                           ("fig15", "Fig. 15 grid")):
+            if grid in continuation["grids"]:
+                g = continuation["grids"][grid]
+                if grid == "make_run":
+                    rows.append((f"{what}, the default (s)", g["default"]["seconds"], "< 25"))
+                rows.append((f"{what}: baseline / default (speed-up)", g["default"]["speedup"], ">= 1"))
     if figures and figures.get("complete"):
         rows.append(("the paper's figure set, Figs 6-17 (s, wall)", figures["total_s"], "< 300"))
     if fig11:
         f = fig11["fig11_both_directions"]
-        rows.append(("Fig. 11, 1024 speeds x 2 directions (s)", f["sweep"]["seconds"], "< 60"))
+        rows.append(("Fig. 11, 1024 speeds x 2 directions, one chain each, fixed transient (s)", f["sweep"]["seconds"],
+                     "< 60"))
+        if "default" in f:
+            rows.append(("Fig. 11, 1024 speeds x 2 directions, the default (s)", f["default"]["seconds"], "< 60"))
         rows.append(("Lyapunov / state-only, continuation sweep (time)", f["lyapunov_over_state_only"]["ratio"], "<= 2"))
         rows.append(("compile + 4-speed warm-up, Fig. 11 continuation (s)", f["sweep"]["compile_and_small_sweep_s"],
                      "< 10"))
@@ -102,6 +113,7 @@ def main():
     compare, fig11 = _load("compare.json"), _load("fig11.json")
     cost, width, gradient = _load("simulate_cost.json"), _load("batch_width.json"), _load("gradient.json")
     devices, figures, drivetrain = _load("devices.json"), _load("figures.json"), _load("drivetrain.json")
+    continuation = _load("continuation.json")
     import jax
     import numpy as np
 
@@ -120,9 +132,9 @@ def main():
                 cpu=peak["cpu"], cores=os.cpu_count(), vector=peak["vector"], float64_lanes=peak["float64_lanes"],
                 ghz_nominal=peak["ghz"], cpu_line=cpu_line(peak), versions=versions)
     print(f"measured on: {meta['cpu_line']} ({meta['date']})")
-    goals = targets(compare, fig11, cost, devices, width, figures, drivetrain)
+    goals = targets(compare, fig11, cost, devices, width, figures, drivetrain, continuation)
     latest = dict(meta=meta, targets=goals, compare=compare, fig11=fig11, simulate_cost=cost, batch_width=width,
-                  gradient=gradient, devices=devices, figures=figures, drivetrain=drivetrain)
+                  gradient=gradient, devices=devices, figures=figures, drivetrain=drivetrain, continuation=continuation)
     if compare:
         print(f"\nSame work, one process ({compare['work']['points']} speeds x "
               f"{compare['work']['transient'] + compare['work']['record']} periods, accuracy {compare['work']['tolerance']:g}):")

@@ -33,7 +33,7 @@ def test_a_settled_transient_is_the_fixed_one_cut_short():
 
 @pytest.mark.parametrize("sweep", ["independent", "both"])
 def test_settled_sweeps_keep_every_regime_and_their_ppv_and_rms(sweep):
-    kw = dict(param="frequency", values=FREQ, sweep=sweep, chain="sequential")
+    kw = dict(param="frequency", values=FREQ, sweep=sweep, **({"chain": "sequential"} if sweep == "both" else {}))
     fixed = bifurcation(GearPair(PAIR), settle=False, **kw)
     settled = bifurcation(GearPair(PAIR), **kw)
     np.testing.assert_array_equal(settled["regime"].values, fixed["regime"].values)

@@ -11,6 +11,8 @@ from jaxgear.placement import layout
 from jaxgear.studies.sweep.grid import make_grid
 from jaxgear.studies.sweep.modes import run_chains
 
+BOTH = ("forward", "backward")
+
 # Kahraman-Singh pair, softening backlash resonance: the non-impact branch (A < F_m) is exact
 PAIR = GearPairParams(damping_ratio=0.05, mean_force=0.1, force_amplitude=0.02)
 FREQ = np.linspace(0.6, 1.4, 41)
@@ -157,6 +159,13 @@ def test_chunks_stepped_side_by_side_equal_each_chunk_alone():
             np.testing.assert_allclose(x, y, rtol=0, atol=1e-9 * float(np.abs(y).max()), err_msg=name)
 
 
+def test_a_backward_sweep_alone_is_the_backward_half_of_both(pair_both):
+    for kw in (dict(chain="sequential"), dict(chunks=4)):
+        down = bifurcation(GearPair(PAIR), param="frequency", values=FREQ, sweep="backward", **kw)
+        np.testing.assert_array_equal(down["regime"].values, pair_both["regime"].values[1])
+        np.testing.assert_allclose(down["ppv_X"].values, pair_both["ppv_X"].values[1], rtol=1e-6)
+
+
 def test_chains_cut_across_the_hysteresis_band_are_the_one_chain_at_every_point(pair_both):
     """The pair's softening band (W 0.80-0.90, two coexisting branches): pieces that start there from the initial
     state land on the other branch; their seams say so and they are run again from their neighbour's end."""
@@ -179,7 +188,7 @@ def test_the_engine_cuts_a_chain_into_pieces_of_equal_work_where_that_pays():
     assert pieces[0][0] == 0 and pieces[-1][1] == 200 and all(p[1] == q[0] for p, q in zip(pieces, pieces[1:]))
     shares = [work[a:b].sum() for a, b in pieces]
     assert max(shares) - min(shares) <= 8.0 and pieces[0][1] - pieces[0][0] < 15  # a short low-speed piece
-    plan = layout.chains(pieces, 2, 3)
+    plan = layout.chains(pieces, BOTH, 3)
     for c in plan:  # each lead lies in its predecessor's core, just before its own core in the run's order
         if c.predecessor < 0:
             assert c.lead.size == 0
@@ -188,22 +197,26 @@ def test_the_engine_cuts_a_chain_into_pieces_of_equal_work_where_that_pays():
         np.testing.assert_array_equal(c.lead, before[-c.lead.size :])
         assert abs(int(c.core[0]) - int(c.lead[-1])) == 1
     one = lambda plan: len(plan) == 2  # noqa: E731  one chain per direction
-    assert one(layout.chain_plan(work, 1.5 * work, 2, 1, 2, 2, True, parallel=False))
-    assert one(layout.chain_plan(work[:3], work[:3], 2, 1, 2, 2, True))  # too short to cut
-    assert len(layout.chain_plan(work, 1.5 * work, 2, 1, 2, 2, True, pieces=6)) == 12
+    assert one(layout.chain_plan(work, 1.5 * work, BOTH, 1, 2, 2, True, parallel=False))
+    assert one(layout.chain_plan(work[:3], work[:3], BOTH, 1, 2, 2, True))  # too short to cut
+    assert len(layout.chain_plan(work, 1.5 * work, BOTH, 1, 2, 2, True, pieces=6)) == 12
     flat = np.ones(1000)  # points of equal cost: the lanes side by side wait for nobody
-    assert len(layout.chain_plan(flat, 1.5 * flat, 2, 1, 2, 2, True)) > 2
-    assert one(layout.chain_plan(flat, 1.5 * flat, 2, 1, 2, 2, False))  # without the lane engine: no side by side
+    assert len(layout.chain_plan(flat, 1.5 * flat, BOTH, 1, 2, 2, True)) > 2
+    assert one(layout.chain_plan(flat, 1.5 * flat, BOTH, 1, 2, 2, False))  # without the lane engine: no side by side
+    assert one(layout.chain_plan(flat, 1.5 * flat, BOTH, 1, 0, 2, True))  # no overlap, no seam to check: not cut
+    down = layout.chains(layout.axis_pieces(flat[:7], 2), ("backward",), 2)  # a backward sweep alone runs down
+    assert list(down[1].core) == [6, 5, 4] and list(down[0].core) == [3, 2, 1, 0] and down[0].predecessor == 1
 
 
 @pytest.mark.parametrize("kwargs, message", [
     (dict(chain="sideways"), "is not a way to run a continuation"),
     (dict(chain="sequential", chunks=3), "not with chain = 'sequential'"),
     (dict(chunks=3, overlap=0), "overlap = 0 leaves the seams"),
+    (dict(chain="parallel", sweep="independent"), "is for continuation sweeps"),
 ])
 def test_bad_chains_are_refused(kwargs, message):
     with pytest.raises(ParameterError, match=message):
-        bifurcation(GearPair(PAIR), param="frequency", values=FREQ[:6], sweep="forward", **kwargs)
+        bifurcation(GearPair(PAIR), param="frequency", values=FREQ[:6], **{"sweep": "forward", **kwargs})
 
 
 

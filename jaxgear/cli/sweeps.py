@@ -52,10 +52,10 @@ def bifurcation(
     check_image(plot)
     if chunks is not None and sweep not in ("forward", "backward", "both"):
         raise ParameterError(f"--chunks is for continuation sweeps (forward, backward, both), not {sweep}")
-    if chain != "auto" and sweep not in ("forward", "backward", "both"):
-        raise ParameterError(f"--chain is for continuation sweeps (forward, backward, both), not {sweep}")
     if chain not in ("auto", "parallel", "sequential"):
         raise ParameterError(f"--chain {chain} is not a way to run a continuation: choose auto, parallel or sequential")
+    if chain != "auto" and sweep not in ("forward", "backward", "both"):
+        raise ParameterError(f"--chain is for continuation sweeps (forward, backward, both), not {sweep}")
     if chunks is not None and chunks > 1 and chain == "sequential":
         raise ParameterError(f"--chunks {chunks} cuts the chain into pieces: not with --chain sequential")
     if chunks is not None and chunks > 1 and overlap < 1:

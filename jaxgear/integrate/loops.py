@@ -104,8 +104,8 @@ def settle(f: Callable, args, y, t0, period, steps, n_max, *, observe: Callable,
     s0 = section(t0, y)
     past = jnp.broadcast_to(s0, (history,) + s0.shape)
     start = jnp.zeros(width, bool) | (n_max <= 0)
-    init = (jnp.zeros((), jnp.int32), y, past, jnp.zeros((history,) + width, jnp.int32), start,
-            jnp.zeros(width, jnp.int32))
+    count = jnp.asarray(n_max).dtype  # the periods run, of the type the fixed transient's count has
+    init = (jnp.zeros((), count), y, past, jnp.zeros((history,) + width, count), start, jnp.zeros(width, count))
     cond = lambda c: ~jnp.all(c[4])  # noqa: E731
     _, y, _, _, _, used = jax.lax.while_loop(cond, body, init)
     return y, used

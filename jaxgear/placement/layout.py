@@ -196,16 +196,18 @@ def axis_pieces(work: np.ndarray, k: int) -> list[tuple[int, int]]:
     return [(int(edges[i]), int(edges[i + 1])) for i in range(k)]
 
 
-def chains(pieces: list[tuple[int, int]], n_directions: int, overlap: int) -> list[Chain]:
-    """The chains of pieces in each direction (0 forward, 1 backward of `n_directions` given in that order
-    of the caller): a piece's chain starts `overlap` points early, inside its predecessor's core (at most
-    all of it)."""
+def chains(pieces: list[tuple[int, int]], directions: tuple[str, ...], overlap: int) -> list[Chain]:
+    """The chains of pieces in each of `directions` ('forward': up the axis, 'backward': down it; `direction`
+    of a chain is its index in `directions`): a piece's chain starts `overlap` points early, inside its
+    predecessor's core (at most all of it)."""
     out = []
     k = len(pieces)
-    for d in range(n_directions):
+    for d, way in enumerate(directions):
+        if way not in ("forward", "backward"):
+            raise ValueError(f"direction {way!r}: forward or backward")
         base = len(out)
         for c, (a, b) in enumerate(pieces):
-            if d == 0:
+            if way == "forward":
                 ov = min(overlap, pieces[c - 1][1] - pieces[c - 1][0]) if c else 0
                 lead, core, pred = np.arange(a - ov, a), np.arange(a, b), (base + c - 1 if c else -1)
             else:
@@ -249,22 +251,23 @@ PARALLEL_MARGIN = 0.7
 PIECE_COUNTS = (2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128)
 
 
-def chain_plan(work: np.ndarray, fresh: np.ndarray, n_directions: int, n_lanes: int, overlap: int, n_dev: int,
-               lane_engine: bool, pieces: int | None = None, parallel: bool | None = None,
+def chain_plan(work: np.ndarray, fresh: np.ndarray, directions: tuple[str, ...], n_lanes: int, overlap: int,
+               n_dev: int, lane_engine: bool, pieces: int | None = None, parallel: bool | None = None,
                costs: dict = LANE_COST) -> list[Chain]:
     """The chains of a continuation: `pieces` of the axis per direction when given; else the count of
     `PIECE_COUNTS` (pieces of at least 2 points) whose first pass `chain_makespan` estimates quickest, taken
     over one chain per direction where it is at least 1/`PARALLEL_MARGIN` quicker (`parallel` None), always
-    (True), never (False)."""
-    if pieces is not None or parallel is False:
-        return chains(axis_pieces(work, 1 if parallel is False else pieces), n_directions, overlap)
-    one = chains(axis_pieces(work, 1), n_directions, overlap)
+    (True), never (False). Without an overlap (`overlap` < 1) no seam could be checked: one chain per
+    direction unless `pieces` says otherwise."""
+    if pieces is not None or parallel is False or overlap < 1:
+        return chains(axis_pieces(work, 1 if pieces is None else pieces), directions, overlap)
+    one = chains(axis_pieces(work, 1), directions, overlap)
     t_one = chain_makespan(one, work, fresh, n_lanes, n_dev, lane_engine, costs)
     best, t_best = None, np.inf
     for k in PIECE_COUNTS:
         if 2 * k > work.size:
             break
-        plan = chains(axis_pieces(work, k), n_directions, overlap)
+        plan = chains(axis_pieces(work, k), directions, overlap)
         t = chain_makespan(plan, work, fresh, n_lanes, n_dev, lane_engine, costs)
         if t < t_best:
             best, t_best = plan, t

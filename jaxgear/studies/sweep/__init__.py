@@ -131,6 +131,8 @@ def bifurcation(model=None, *, gear: int | None = None, rpm=None, param: str | N
         raise ParameterError(f"settle = {settle!r} is not allowed: True (a transient ends once settled) or False")
     if chain not in CHAINS:
         raise ParameterError(f"chain = {chain!r} is not a way to run a continuation: choose one of {', '.join(CHAINS)}")
+    if chain != "auto" and sweep not in ("forward", "backward", "both"):
+        raise ParameterError(f"chain = {chain!r} is for continuation sweeps (forward, backward, both), not {sweep}")
     if chunks is not None and chunks > 1 and chain == "sequential":
         raise ParameterError(f"chunks = {chunks} cuts the chain into pieces: not with chain = 'sequential'")
     if chunks is not None and chunks > 1 and overlap < 1:

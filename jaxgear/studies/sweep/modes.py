@@ -45,7 +45,8 @@ class PointResult(eqx.Module):
 
 
 # A transient settles once one whole orbit of its section repeats within this, relative to 1 + the section's
-# size (the observables' own, dimensionless scale): far below what a PPV or RMS can tell (1e-5 relative)
+# size (the observables' own, dimensionless scale). A mode that decays by a factor m per orbit is left at up to
+# SETTLE_TOLERANCE / (1 - m): on the gear pair PPV and RMS move by < 4e-7 and 1e-10 (docs/sweeps.md)
 SETTLE_TOLERANCE = 1e-8
 
 
@@ -297,10 +298,12 @@ def run_chains(model: Model, param, grid: Grid, n_record, samples, directions, a
     `layout.chain_plan` finds quickest with the engine's cost table; `parallel` False: one chain per
     direction), each a chain of its own, all run side by side. A piece's chain starts `overlap` points
     early from the initial state; at each seam those points are compared with the same points of the
-    chain before it (`same_attractor`: the regime and the Poincare set's quantiles). Where they differ
-    (a hysteresis band, coexisting attractors), the chain is run again from its predecessor's end state,
-    once that predecessor is itself final, until every seam agrees: every point is then on the branch
-    that one sequential chain follows. `facts`: pieces per direction, seams recomputed, passes.
+    chain before it (`_seam_agrees`: the regime and the Poincare set's quantiles, as the ensemble tells
+    attractors apart). Where they differ (a hysteresis band, coexisting attractors), the chain is run
+    again from its predecessor's end state, once that predecessor is itself final, until every seam
+    agrees: every point is then on the attractor that one sequential chain follows, as far as that test
+    tells attractors apart (two of the same regime whose quantiles agree within `attractor_tolerance`
+    pass as one). `facts`: pieces per direction, seams recomputed, passes.
 
     `live`: report each finished position of the first pass to the progress bar showing now. `verify` False
     keeps the first pass as it is (each piece from its own start: for tests of the engine, not a sweep's result)."""
@@ -324,7 +327,7 @@ def run_chains(model: Model, param, grid: Grid, n_record, samples, directions, a
     if verify and chunks is not None and chunks > 1 and overlap < 1:
         raise ParameterError("overlap = 0 leaves the seams of a chunked continuation unchecked: give overlap >= 1")
     plan = layout.chain_plan((steps_axis * (continued + n_record)).astype(float),
-                             (steps_axis * (fresh + n_record)).astype(float), n_dirs, n_lanes, int(overlap),
+                             (steps_axis * (fresh + n_record)).astype(float), tuple(directions), n_lanes, int(overlap),
                              devices.count_for(n_dirs * n_axis), lane_engine,
                              pieces=None if chunks is None else int(max(1, min(chunks, n_axis))), parallel=parallel)
     rows = [np.concatenate([c.lead, c.core]) for c in plan]
